@@ -4,7 +4,7 @@
 
 Part 1: 18 trials x 6 muscles x 2 s of synthetic raw EMG at 1 kHz (the
 paper's protocol: 18 throws, 6 arm muscles, Appendix A processing), made
-from two known synergies with :mod:`synergy_addon.synthetic`. Prints the
+from two known synergies with :mod:`synergy_addon.testing.synthetic`. Prints the
 processing time, then VAF and time of our NMF (ANLS + block principal
 pivoting, extrapolated) beside scikit-learn's NMF (solvers 'cd' and 'mu',
 same N, same envelopes, its own default initialisation, one BLAS thread like
@@ -31,10 +31,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from synergy_addon.emg import ProcessingSettings, TrialSet, process_trials  # noqa: E402
-from synergy_addon.nmf import extract_synergies, match_synergies, vaf  # noqa: E402
 from synergy_addon.recording import Recording  # noqa: E402
-from synergy_addon.synthetic import bump_coefficients, raw_emg_from_envelopes  # noqa: E402
+from synergy_addon.synergies.emg import ProcessingSettings, TrialSet, process_trials  # noqa: E402
+from synergy_addon.synergies.nmf import extract_synergies, match_synergies, vaf  # noqa: E402
+from synergy_addon.testing.synthetic import bump_coefficients, raw_emg_from_envelopes  # noqa: E402
 
 MUSCLES = ["Delt_ant", "Delt_post", "Biceps", "Triceps", "Wrist_flex", "Wrist_ext"]
 # agonist (deltoid anterior, triceps, wrist flexors) and antagonist synergies, as in the paper's Fig. 5
@@ -136,7 +136,7 @@ def part_memory(hours: float = 1.0, channels: int = 16, rate_hz: float = 2000.0)
     rec = Recording([f"m{i + 1}" for i in range(channels)], rate_hz, data)
     del data
     print(f"input array: {rec.data.nbytes / 2**30:.2f} GiB (float64, held by the caller)")
-    from synergy_addon.emg import process_emg
+    from synergy_addon.synergies.emg import process_emg
 
     tracemalloc.start()
     t = time.perf_counter()

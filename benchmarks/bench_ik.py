@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from test_ik import full_body_set, smooth_motion, synthetic_markers  # noqa: E402
 
-from synergy_addon.ik import model_from_skeleton, solve_ik  # noqa: E402
-from synergy_addon.skeleton import build_skeleton  # noqa: E402
+from synergy_addon.character.skeleton import build_skeleton  # noqa: E402
+from synergy_addon.mocap.ik import model_from_skeleton, solve_ik  # noqa: E402
 
 
 def main() -> int:
@@ -67,10 +67,10 @@ def real_data_figure(folder: Path) -> None:
     import matplotlib.pyplot as plt
 
     from synergy_addon.errors import SynergyWarning
-    from synergy_addon.ik import calibrate
     from synergy_addon.io.c3d import read_c3d
     from synergy_addon.io.opensim import read_mot, read_trc
-    from synergy_addon.markers import load_marker_set
+    from synergy_addon.mocap.ik import calibrate
+    from synergy_addon.mocap.markers import load_marker_set
 
     data = Path(__file__).resolve().parents[2] / "shared" / "data"
     arm = data / "opensim_arm26"

@@ -29,11 +29,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+from synergy_addon.adaptation.stages import optimise_coefficients, optimise_parameters, raw_stage  # noqa: E402
+from synergy_addon.character.mjcf import build_mjcf, compile_model  # noqa: E402
+from synergy_addon.character.simulate import Character, Simulator  # noqa: E402
 from synergy_addon.errors import SynergyWarning  # noqa: E402
-from synergy_addon.generated import generated_throw  # noqa: E402
-from synergy_addon.mjcf import build_mjcf, compile_model  # noqa: E402
-from synergy_addon.simulate import Character, Simulator  # noqa: E402
-from synergy_addon.stages import optimise_coefficients, optimise_parameters, raw_stage  # noqa: E402
+from synergy_addon.testing.generated import generated_throw  # noqa: E402
 
 
 def distorted(c: np.ndarray, rate_hz: float) -> np.ndarray:

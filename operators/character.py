@@ -1,5 +1,5 @@
 """The character in Blender: the full-body armature and body mesh built from
-:mod:`synergy_addon.skeleton`, and joint angles keyed onto it.
+:mod:`synergy_addon.character.skeleton`, and joint angles keyed onto it.
 
 Bones: a bone's head is its segment's origin in the standing pose and its
 tail is ``origin + segment.tip`` (the skeleton's segment frames are parallel
@@ -25,7 +25,7 @@ AXES = "XYZ"
 
 def build_armature(skeleton, name: str = "SynergySkeleton", collection=None):
     """An armature object with one bone per segment of ``skeleton``, in the standing pose."""
-    from ..synergy_addon.skeleton import segment_poses
+    from ..synergy_addon.character.skeleton import segment_poses
 
     poses = segment_poses(skeleton, skeleton.standing_pose())
     arm = bpy.data.armatures.new(name)
@@ -97,7 +97,7 @@ def bone_channels(obj, skeleton, q: np.ndarray, dof_names: list[str]) -> dict[st
     Returns ``{data_path: (kind, values (n_components, n_frames))}``; DoF not in
     ``dof_names`` are 0. Translations (the pelvis) go to the root's location.
     """
-    from ..synergy_addon.skeleton import axis_rotation
+    from ..synergy_addon.character.skeleton import axis_rotation
 
     q = np.atleast_2d(np.asarray(q, dtype=float))
     row = {name: i for i, name in enumerate(dof_names)}

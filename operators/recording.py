@@ -25,7 +25,7 @@ MAX_STORED_SAMPLES = 5_000_000
 
 def model_muscle_names() -> list[str]:
     """Muscle names the character knows (the solver's Holzbaur 2005 table)."""
-    from ..synergy_addon.muscles import HOLZBAUR_2005
+    from ..synergy_addon.character.muscles import HOLZBAUR_2005
 
     return list(HOLZBAUR_2005)
 
@@ -241,8 +241,8 @@ def guess_dof_mapping(settings, armature, path: Path | None = None) -> None:
     For a BVH file the solver's own bone-name mapping (CMU, Mixamo and
     similar skeletons) decides; otherwise the closest bone name.
     """
+    from ..synergy_addon.character.skeleton import build_skeleton
     from ..synergy_addon.errors import SynergyError as _Err
-    from ..synergy_addon.skeleton import build_skeleton
 
     skeleton = build_skeleton(1.8, 75.0)
     bones = [b.name for b in armature.data.bones]

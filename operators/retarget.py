@@ -1,6 +1,6 @@
 """Key a solve onto an imported armature (BVH or FBX through Blender's importers).
 
-The recorded motion was measured by :mod:`synergy_addon.motion`: each model
+The recorded motion was measured by :mod:`synergy_addon.mocap.motion`: each model
 segment has an anatomical frame ``F`` in the rest pose, and a joint angle is
 a Cardan angle of ``R = F_p^T G_p^T G_c F_c`` (``G``: the bone's rotation
 from its rest pose, in armature space). Replacing a DoF is the inverse of
@@ -50,7 +50,7 @@ def rest_bvh(arm, rate_hz: float = 100.0):
 
     Joint offsets are bone heads relative to the parent's head; leaves get
     an end site at their tail, so the anatomical frames of
-    :mod:`synergy_addon.motion` come out as they do from the BVH file.
+    :mod:`synergy_addon.mocap.motion` come out as they do from the BVH file.
     """
     from ..synergy_addon.io.bvh import BVHFile, BVHJoint, guess_length_unit
 
@@ -155,7 +155,7 @@ def globals_from_basis(arm, basis: np.ndarray) -> np.ndarray:
 
 def _group_of(dof: str, skeleton):
     """(rank, child segment, parent segment, order, slot of the DoF) of the motion.py joint group, or None."""
-    from ..synergy_addon.motion import JOINT_GROUPS
+    from ..synergy_addon.mocap.motion import JOINT_GROUPS
 
     segment = skeleton.dof(dof).segment
     side = segment.rsplit("_", 1)[1] if segment.endswith(("_r", "_l")) else ""
@@ -180,7 +180,7 @@ def replace_dofs(
     """
     from ..synergy_addon.errors import InputError
     from ..synergy_addon.io.bvh import euler_to_matrix, matrix_to_euler
-    from ..synergy_addon.motion import _rest_frames, body_axes
+    from ..synergy_addon.mocap.motion import _rest_frames, body_axes
 
     bvh = rest_bvh(arm)
     axes = body_axes(bvh, mapping)

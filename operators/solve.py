@@ -102,7 +102,7 @@ def muscle_overrides(scene, muscle_names) -> dict[str, dict[str, float]]:
     untouched table gives the command line's result exactly.
     Returns muscle -> {field: value} (N, m).
     """
-    from ..synergy_addon.muscles import HOLZBAUR_2005
+    from ..synergy_addon.character.muscles import HOLZBAUR_2005
 
     literature_key = {
         "max_isometric_force": "F_o",
@@ -145,10 +145,10 @@ def scene_payload(result, overrides: dict | None = None) -> dict:
     Arrays are SI (time in s, angles in rad); :func:`store_results` writes the
     payload into the scene.
     """
+    from ..synergy_addon.character.skeleton import build_skeleton
     from ..synergy_addon.config import dump_config
     from ..synergy_addon.pipeline import read_pipeline_motion
     from ..synergy_addon.report import results_dict
-    from ..synergy_addon.skeleton import build_skeleton
 
     config = result.config
     skeleton = build_skeleton(config.subject.height_m, config.subject.mass_kg)
@@ -258,7 +258,7 @@ def fill_tables(scene, summary: dict) -> None:
             item.name, item.stage, item.r2 = dof, stage, float(value)
             ref = paper.get(stage, {}).get(dof)
             item.paper_r2 = -1.0 if ref is None else float(ref)
-    from ..synergy_addon.muscles import HOLZBAUR_2005
+    from ..synergy_addon.character.muscles import HOLZBAUR_2005
 
     # the tendon slack length is not optimised (rigid tendon): keep what the table had
     slack = {m.name: m.tendon_slack_length for m in s.muscles}
@@ -313,8 +313,8 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
 
 def ensure_character(context, muscle_names: list[str] | None = None):
     """The built-in armature and body mesh at the subject's size (made if missing)."""
-    from ..synergy_addon.muscles import muscles_for, paper_arm_muscles
-    from ..synergy_addon.skeleton import build_skeleton
+    from ..synergy_addon.character.muscles import muscles_for, paper_arm_muscles
+    from ..synergy_addon.character.skeleton import build_skeleton
 
     s = context.scene.synergy
     skeleton = build_skeleton(s.height_m, s.mass_kg)
@@ -362,7 +362,7 @@ class SYNERGY_OT_build_character(bpy.types.Operator):
 
 def _result_muscles(scene) -> list[str] | None:
     """The muscles of the stored result, else those the Recording panel maps (None: the paper's six)."""
-    from ..synergy_addon.muscles import HOLZBAUR_2005
+    from ..synergy_addon.character.muscles import HOLZBAUR_2005
 
     meta = store.meta(scene, RESULTS)
     if meta:
@@ -450,7 +450,7 @@ def apply_stage_imported(scene, arm, body, skeleton, meta: dict, stage: str) -> 
     """Key one stage onto an imported (BVH, FBX) armature in a new action.
 
     The bones of the muscle-driven DoF (mapped in the DoF table or guessed
-    from the names) are turned so that :mod:`synergy_addon.motion`'s
+    from the names) are turned so that :mod:`synergy_addon.mocap.motion`'s
     measurement gives the simulated angles; every other bone plays the
     imported action, which is kept unchanged. Same time mapping as
     :func:`apply_stage`.

@@ -38,8 +38,8 @@ def extract(recording, settings: ExtractionSettings, progress, cancel) -> dict:
     ``envelopes`` (D x T), ``vaf_curve`` (N = 1..n_max), ``n``, ``vaf``,
     ``vaf_per_muscle``, ``rate_hz``, ``boundaries``, ``muscles``, ``settings``.
     """
-    from ..synergy_addon import emg, nmf
     from ..synergy_addon.progress import subrange
+    from ..synergy_addon.synergies import emg, nmf
 
     proc = emg.ProcessingSettings(**settings.processing)
     proc.validate()

@@ -9,8 +9,8 @@ deliberately NOT the character the solver fits, so that synergy extraction
 and the two adaptation stages have real work to do (as in the paper, where
 the character is "a rough approximation of the real recorded human"):
 
-* the project's full-body skeleton (``synergy_addon.skeleton``) scaled to
-  1.86 m and 72 kg, simulated by ``synergy_addon.simulate`` (the muscle DoF
+* the project's full-body skeleton (``synergy_addon.character.skeleton``) scaled to
+  1.86 m and 72 kg, simulated by ``synergy_addon.character.simulate`` (the muscle DoF
   free, the other 30 DoF driven along designed trajectories), but with
 * its own muscles: other maximal forces, moment arms, optimal fibre, rest and
   tendon lengths and joint rest angles than the Holzbaur 2005 values the
@@ -78,8 +78,8 @@ W_TRUE = W_TRUE / np.linalg.norm(W_TRUE, axis=0)
 
 
 def reference_muscles():
-    """The reference model's muscle set (``synergy_addon.muscles.MuscleSet``)."""
-    from synergy_addon.muscles import Muscle, MuscleSet
+    """The reference model's muscle set (``synergy_addon.character.muscles.MuscleSet``)."""
+    from synergy_addon.character.muscles import Muscle, MuscleSet
 
     units = tuple(
         Muscle(name, dof, f_o, l_o, l_t, r, ratio * l_o, float(np.deg2rad(qr)))
@@ -322,7 +322,7 @@ def plug_in_gait_markers(skeleton) -> list[tuple[str, str, np.ndarray]]:
     ``samples/markersets/plug_in_gait_full_body.toml`` (made for 1.86 m),
     scaled to the subject's height.
     """
-    from synergy_addon.markers import load_marker_set
+    from synergy_addon.mocap.markers import load_marker_set
 
     template = load_marker_set("plug_in_gait_full_body")
     s = skeleton.height_m / 1.86
@@ -331,7 +331,7 @@ def plug_in_gait_markers(skeleton) -> list[tuple[str, str, np.ndarray]]:
 
 def marker_positions(skeleton, q: np.ndarray, markers) -> np.ndarray:
     """Global marker positions (n_frames, n_markers, 3), metres, for coordinates q (n_dofs, n_frames)."""
-    from synergy_addon.skeleton import segment_poses
+    from synergy_addon.character.skeleton import segment_poses
 
     out = np.empty((q.shape[1], len(markers), 3))
     for f in range(q.shape[1]):
@@ -351,8 +351,8 @@ def simulate_arm(
     muscle ones, which start from :data:`REST_POSE` and move under the
     reference muscles.
     """
+    from synergy_addon.character.simulate import Character, Simulator
     from synergy_addon.recording import JointTrajectory
-    from synergy_addon.simulate import Character, Simulator
 
     C = coefficients(throws, EMG_RATE_HZ)
     excitation = np.clip(W_TRUE @ C + individual_drive(throws, EMG_RATE_HZ, seed), 0.0, 1.0)
@@ -459,12 +459,12 @@ def _write_table(path, header: list[str], rows: np.ndarray, fmt: str) -> None:
 
 def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
     """Generate the whole sample into ``out_dir``; returns a summary (also in ground_truth.json)."""
+    from synergy_addon.character.skeleton import build_skeleton
     from synergy_addon.io import write_c3d
     from synergy_addon.io.bvh import write_bvh
     from synergy_addon.io.opensim import write_mot
     from synergy_addon.recording import Event, JointTrajectory, MarkerRecording, Recording
-    from synergy_addon.skeleton import build_skeleton
-    from synergy_addon.synthetic import raw_emg_from_envelopes
+    from synergy_addon.testing.synthetic import raw_emg_from_envelopes
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -568,7 +568,7 @@ def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
             "muscles": ground_truth_parameters(),
             "activation_dynamics_s": dict(ACTIVATION),
             "curves": {**CURVES, "family": "MuJoCo muscle curves (lmin, lmax, vmax in l_o/s, fpmax, fvmax)"},
-            "skeleton": "synergy_addon.skeleton.build_skeleton(1.86, 72.0)",
+            "skeleton": "synergy_addon.character.skeleton.build_skeleton(1.86, 72.0)",
             "rest_pose_deg": np.rad2deg(REST_POSE).tolist(),
         },
         "files": {
@@ -638,7 +638,7 @@ fits, so that extraction and fitting have real work to do:
   rotation, pronation, the glove arm) are designed minimum-jerk trajectories;
 * raw EMG = band-limited noise (20-450 Hz) modulated by each muscle's
   excitation, white baseline noise and a small ECG-like artefact strongest on
-  the deltoids (`synergy_addon.synthetic.raw_emg_from_envelopes`).
+  the deltoids (`synergy_addon.testing.synthetic.raw_emg_from_envelopes`).
 
 Known simplifications: the feet are not held on the ground (they slide a
 little during the stride), the ball is not modelled, and markers sit exactly

@@ -206,8 +206,8 @@ def demo_regions(body, arm, muscle_names: list[str], height_m: float, mass_kg: f
     wrist, with soft edges; overlapping weights sum to at most 1.
     """
     import numpy as np
-    from synergy_control.synergy_addon.muscles import muscles_for
-    from synergy_control.synergy_addon.skeleton import build_skeleton
+    from synergy_control.synergy_addon.character.muscles import muscles_for
+    from synergy_control.synergy_addon.character.skeleton import build_skeleton
 
     skeleton = build_skeleton(height_m, mass_kg)
     muscles = muscles_for(muscle_names).muscles

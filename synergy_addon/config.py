@@ -465,7 +465,7 @@ def _check_values(c: SolveConfig, source) -> None:
 def _check_processing(table: dict, source) -> dict[str, Any]:
     """Check ``[processing]`` against the fields of ``emg.ProcessingSettings``."""
     try:
-        from .emg import ProcessingSettings
+        from .synergies.emg import ProcessingSettings
     except ImportError:
         return dict(table)
     defaults = ProcessingSettings()
@@ -513,7 +513,7 @@ def _check_muscles(table, source) -> dict[str, dict[str, float]]:
 
 def processing_settings(processing: dict[str, Any]):
     """Build an ``emg.ProcessingSettings`` from the ``[processing]`` table."""
-    from .emg import ProcessingSettings
+    from .synergies.emg import ProcessingSettings
 
     kwargs = {}
     defaults = ProcessingSettings()

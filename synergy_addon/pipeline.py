@@ -276,11 +276,11 @@ def read_pipeline_motion(config: SolveConfig, skeleton) -> JointTrajectory:
 
 
 def _read_motion_capture(config: SolveConfig, skeleton, fmt: str) -> JointTrajectory:
-    """BVH bones (synergy_addon.motion) or markers (calibration + inverse kinematics, synergy_addon.ik)."""
+    """BVH bones (synergy_addon.mocap.motion) or markers (calibration + inverse kinematics, synergy_addon.mocap.ik)."""
     path = Path(config.motion.file)
     if fmt == "bvh":
         from .io.bvh import read_bvh
-        from .motion import bvh_to_trajectory
+        from .mocap.motion import bvh_to_trajectory
 
         bones = dict(config.motion.bones)
         # [motion.dofs] may name the bone of a DoF (the Blender panel does): that bone drives its segment
@@ -302,8 +302,8 @@ def _read_motion_capture(config: SolveConfig, skeleton, fmt: str) -> JointTrajec
             # the bones named in the config, the rest guessed from the names
             bones = {**guess_bone_mapping(bvh, required=()), **bones}
         return bvh_to_trajectory(bvh, bones, skeleton)
-    from .ik import calibrate, solve_ik
-    from .markers import load_marker_set
+    from .mocap.ik import calibrate, solve_ik
+    from .mocap.markers import load_marker_set
 
     if fmt == "c3d":
         from .io import read_c3d
@@ -380,9 +380,9 @@ def run_pipeline(
         SolverError: an unstable simulation (time and DoF named).
         Cancelled: ``cancel`` was set.
     """
-    from .muscles import muscles_for
-    from .simulate import Character, Simulator
-    from .skeleton import build_skeleton
+    from .character.muscles import muscles_for
+    from .character.simulate import Character, Simulator
+    from .character.skeleton import build_skeleton
 
     def check() -> None:
         if cancel is not None:
@@ -402,7 +402,7 @@ def run_pipeline(
 
     # -- the model the config names
     skeleton = build_skeleton(config.subject.height_m, config.subject.mass_kg)
-    from .muscles import HOLZBAUR_2005
+    from .character.muscles import HOLZBAUR_2005
 
     check_model_names(config, skeleton.dof_names, list(HOLZBAUR_2005))
     muscles = muscles_for(list(config.emg.muscles)).with_initial(config.muscles)
@@ -649,8 +649,8 @@ def _extract(
     The VAF curve runs N = 1..D-1 with at most 3 restarts (N = D explains
     everything: VAF 1); the chosen N runs with the configured restarts.
     """
-    from .emg import TrialSet, process_emg
-    from .nmf import extract_synergies, suggest_n
+    from .synergies.emg import TrialSet, process_emg
+    from .synergies.nmf import extract_synergies, suggest_n
 
     syn = config.synergies
     seed = config.solve.seed
@@ -711,7 +711,7 @@ def _extract(
 
 def _stages_module():
     try:
-        from . import stages
+        from .adaptation import stages
     except ImportError as exc:
         raise SolverError(
             f'the adaptation stages are not available ({exc}); run with [solve] stages = ["raw"]'
@@ -723,7 +723,7 @@ def _compare(
     n: int, trials, config: SolveConfig, sim, muscles, st, rate, n_ctrl, progress, cancel
 ) -> dict[str, Any]:
     """Stages 2 and 3 for another number of synergies (the paper's 5-synergy model beside the 2)."""
-    from .nmf import extract_synergies
+    from .synergies.nmf import extract_synergies
 
     syn = config.synergies
     v = config.solve

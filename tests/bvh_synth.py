@@ -1,7 +1,7 @@
 """Build BVH files from the skeleton's own forward kinematics (known joint angles).
 
 Used by the BVH and motion tests: the model coordinates ``q`` give every
-segment's world pose (:func:`synergy_addon.skeleton.segment_poses`); the BVH
+segment's world pose (:func:`synergy_addon.character.skeleton.segment_poses`); the BVH
 bones are those segments with CMU names, in a Y-up world (BVH custom), with a
 rest pose that is either the anatomical one or a T-pose (arms horizontal).
 """
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from synergy_addon.character.skeleton import Skeleton, segment_poses
 from synergy_addon.io.bvh import BVHFile, BVHJoint, matrix_to_euler
-from synergy_addon.motion import _swing
-from synergy_addon.skeleton import Skeleton, segment_poses
+from synergy_addon.mocap.motion import _swing
 
 CMU_NAMES = {
     "pelvis": "Hips",

@@ -10,8 +10,8 @@ from test_blender_support import pythons, run_blender
 SCRIPT = """
 import numpy as np
 from synergy_control.operators import activation, animation, character
-from synergy_control.synergy_addon import muscles as muscles_mod
-from synergy_control.synergy_addon.skeleton import build_skeleton, segment_poses
+from synergy_control.synergy_addon.character import muscles as muscles_mod
+from synergy_control.synergy_addon.character.skeleton import build_skeleton, segment_poses
 scene = bpy.context.scene
 scene.render.fps, scene.render.fps_base, scene.frame_start = 24, 1.0, 1
 API = {api!r}

@@ -77,7 +77,7 @@ def test_import_real_c3d_extract_save_reload(tmp_path):
     code = (
         "import json, warnings, sys; warnings.simplefilter('ignore')\n"
         "from synergy_addon.io import read_emg\n"
-        "from synergy_addon import emg, nmf\n"
+        "from synergy_addon.synergies import emg, nmf\n"
         f"r = read_emg({str(C3D)!r}, {MUSCLES!r})\n"
         "e = emg.process_emg(r)\n"
         "s = nmf.extract_synergies(e.data, 2, restarts=10, seed=0)\n"

@@ -12,8 +12,8 @@ from bvh_synth import bvh_from_model
 from conftest import SAMPLES
 from test_blender_support import run_blender
 
+from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.io.bvh import write_bvh
-from synergy_addon.skeleton import build_skeleton
 
 C3D = SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d"
 WINDOW = (1.0, 2.2)
@@ -48,7 +48,7 @@ def test_new_user_session_end_to_end(tmp_path):
         import numpy as np
         from pathlib import Path
         from synergy_control.operators import store, animation, curves, activation
-        from synergy_control.synergy_addon.muscles import HOLZBAUR_2005
+        from synergy_control.synergy_addon.character.muscles import HOLZBAUR_2005
         scene = bpy.context.scene
         s = scene.synergy
         ops = {{}}

@@ -84,7 +84,7 @@ def test_windows_and_motion_import(tmp_path):
     assert "no trial window" in result["empty_error"]
     assert result["motion"] == ["FINISHED"] and result["bones"] > 10 and result["has_action"]
     mapped = dict(result["dofs"])
-    # the elbow is read on the forearm bone, as synergy_addon.motion measures it (flexion, then pronation)
+    # the elbow is read on the forearm bone, as synergy_addon.mocap.motion measures it (flexion, then pronation)
     assert mapped["elbow_flexion_r"] == "radius_r" and mapped["pro_sup_r"] == "radius_r"
     assert mapped["shoulder_flexion_r"] == "humerus_r"
     assert mapped["pelvis_tx"] == "pelvis"

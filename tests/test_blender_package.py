@@ -47,7 +47,7 @@ def test_zip_holds_the_extension_and_its_wheels(linux_zip):
     with zipfile.ZipFile(linux_zip) as z:
         names = z.namelist()
         manifest = tomllib.loads(z.read("blender_manifest.toml").decode())
-    assert "__init__.py" in names and "operators/jobs.py" in names and "synergy_addon/nmf.py" in names
+    assert "__init__.py" in names and "operators/jobs.py" in names and "synergy_addon/synergies/nmf.py" in names
     assert not [n for n in names if n.startswith(("tests/", "tools/", "samples/", ".venv"))]
     wheels = [n for n in names if n.endswith(".whl")]
     assert any("scipy-" in w for w in wheels) and any("mujoco_core-" in w for w in wheels)

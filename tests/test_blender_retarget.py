@@ -2,7 +2,7 @@
 
 A BVH made from the skeleton's own kinematics is imported with Blender's
 importer (through Import Motion), a result is applied, and the keyed pose is
-written back out with Blender's BVH exporter; synergy_addon.motion's
+written back out with Blender's BVH exporter; synergy_addon.mocap.motion's
 measurement of that file must give the solver's angles on the muscle-driven
 DoF and the recording on every other one."""
 
@@ -13,9 +13,9 @@ import pytest
 from bvh_synth import bvh_from_model
 from test_blender_support import pythons, run_blender
 
+from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.io.bvh import read_bvh, write_bvh
-from synergy_addon.motion import bvh_to_trajectory
-from synergy_addon.skeleton import build_skeleton
+from synergy_addon.mocap.motion import bvh_to_trajectory
 
 DOFS = ["shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r"]
 RATE = 50.0  # the recording; the scene runs at 100 fps

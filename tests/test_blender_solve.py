@@ -58,7 +58,7 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
         RESULT["action"] = arm.animation_data.action.name
         RESULT["recording_kept"] = arm["synergy_recording_action"] in bpy.data.actions
         # keyed elbow angle at the recording's frames equals the simulation there
-        from synergy_control.synergy_addon.skeleton import build_skeleton
+        from synergy_control.synergy_addon.character.skeleton import build_skeleton
         sk = build_skeleton(1.86, 72.0)
         stage = meta["stages"][-1]
         t_sim = store.array(scene, "results", stage + ".time_s")

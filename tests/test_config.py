@@ -35,7 +35,7 @@ def test_solver_defaults_are_the_stages_own():
     """The config's optimiser defaults equal those of the stage functions (one source of truth)."""
     import inspect
 
-    from synergy_addon import stages
+    from synergy_addon.adaptation import stages
 
     c = default_config().solve
     par = inspect.signature(stages.optimise_parameters).parameters
@@ -122,8 +122,8 @@ def test_shipped_configs_load_and_round_trip(name):
 
 
 def test_throwing_config_names_real_model_dofs_and_muscles():
-    from synergy_addon.muscles import HOLZBAUR_2005
-    from synergy_addon.skeleton import build_skeleton
+    from synergy_addon.character.muscles import HOLZBAUR_2005
+    from synergy_addon.character.skeleton import build_skeleton
 
     c = load_config(CONFIGS / "throwing.toml")
     check_model_names(c, build_skeleton().dof_names, list(HOLZBAUR_2005))
@@ -198,8 +198,8 @@ def test_invalid_toml_and_missing_files_are_config_errors(tmp_path):
 
 
 def test_model_names_list_candidates():
-    from synergy_addon.muscles import HOLZBAUR_2005
-    from synergy_addon.skeleton import build_skeleton
+    from synergy_addon.character.muscles import HOLZBAUR_2005
+    from synergy_addon.character.skeleton import build_skeleton
 
     names = build_skeleton().dof_names
     c = loads_config("[motion.dofs]\nelbow_flex_r = 'elbow'\n")
@@ -232,7 +232,7 @@ def test_the_documented_example_is_a_valid_config_with_every_key():
     from conftest import REPO
 
     from synergy_addon.config import SECTIONS
-    from synergy_addon.emg import ProcessingSettings
+    from synergy_addon.synergies.emg import ProcessingSettings
 
     doc = (REPO / "docs" / "config.md").read_text()
     block = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
@@ -250,8 +250,8 @@ def test_the_documented_example_is_a_valid_config_with_every_key():
 
 
 def test_muscle_tables_set_initial_parameters_and_round_trip(tmp_path):
+    from synergy_addon.character.muscles import muscles_for
     from synergy_addon.config import dump_config, loads_config
-    from synergy_addon.muscles import muscles_for
 
     text = (
         '[emg.muscles]\nbiceps = "Biceps"\ntriceps_long = "Triceps"\n\n'

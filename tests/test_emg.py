@@ -8,7 +8,9 @@ import warnings
 import numpy as np
 import pytest
 
-from synergy_addon.emg import (
+from synergy_addon.errors import ConfigError, InputError, SynergyWarning
+from synergy_addon.recording import Event, Recording
+from synergy_addon.synergies.emg import (
     ProcessingSettings,
     TrialSet,
     design_filters,
@@ -19,9 +21,7 @@ from synergy_addon.emg import (
     process_trials,
     remove_ecg,
 )
-from synergy_addon.errors import ConfigError, InputError, SynergyWarning
-from synergy_addon.recording import Event, Recording
-from synergy_addon.synthetic import bump_coefficients, ecg_template, raw_emg_from_envelopes
+from synergy_addon.testing.synthetic import bump_coefficients, ecg_template, raw_emg_from_envelopes
 
 
 def _sine_gain(sos, rate_hz: float, freq_hz: float) -> float:

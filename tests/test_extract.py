@@ -11,10 +11,10 @@ import pytest
 
 from synergy_addon import cli
 from synergy_addon.commands import extract as X
-from synergy_addon.emg import ProcessingSettings, process_emg
 from synergy_addon.errors import InputError, SynergyWarning
-from synergy_addon.nmf import extract_synergies, match_synergies, vaf_curve
-from synergy_addon.synthetic import bump_coefficients, raw_emg_from_envelopes
+from synergy_addon.synergies.emg import ProcessingSettings, process_emg
+from synergy_addon.synergies.nmf import extract_synergies, match_synergies, vaf_curve
+from synergy_addon.testing.synthetic import bump_coefficients, raw_emg_from_envelopes
 
 PYOMECA = "pyomeca_arm_lifting"
 W_TRUE = np.array([[0.9, 0.1], [0.7, 0.2], [0.1, 0.8], [0.2, 0.9], [0.5, 0.5], [0.05, 0.6]])

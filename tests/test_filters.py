@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synergy_addon.errors import InputError
-from synergy_addon.filters import (
+from synergy_addon.character.filters import (
     activation_filter,
     continuous_step_response,
     filter_coefficients,
     filter_matrix,
 )
+from synergy_addon.errors import InputError
 
 
 def test_coefficients_match_the_paper_where_it_is_right():

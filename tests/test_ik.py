@@ -7,12 +7,12 @@ import warnings
 import numpy as np
 import pytest
 
+from synergy_addon.character.skeleton import build_skeleton, segment_poses
 from synergy_addon.errors import Cancelled, InputError, SynergyWarning
-from synergy_addon.ik import _Problem, calibrate, model_from_skeleton, solve_ik
-from synergy_addon.markers import MarkerDef, load_marker_set
+from synergy_addon.mocap.ik import _Problem, calibrate, model_from_skeleton, solve_ik
+from synergy_addon.mocap.markers import MarkerDef, load_marker_set
 from synergy_addon.progress import CancelToken
 from synergy_addon.recording import MarkerRecording
-from synergy_addon.skeleton import build_skeleton, segment_poses
 
 # six medial markers added to Plug-in Gait make the 45-marker full-body set of the benchmark
 MEDIAL = [
@@ -273,7 +273,7 @@ def test_pyomeca_right_arm_fit_and_wrist_follows_the_box(shared_data):
 
 
 def test_marker_set_files_and_their_errors(tmp_path):
-    from synergy_addon.markers import available_marker_sets
+    from synergy_addon.mocap.markers import available_marker_sets
 
     assert {
         "plug_in_gait_full_body",
@@ -350,7 +350,7 @@ def test_gap_in_an_unrelated_marker_does_not_unsolve_weak_dof(skeleton):
 def test_ball_joint_branches_are_the_same_rotation_and_stay_continuous(skeleton):
     # (a, b, c) and (a + pi, pi - b, c + pi) put every marker at the same place; the one nearest
     # the previous frame is kept, so a solve passing near b = -90 deg does not flip by 180 deg
-    from synergy_addon.ik import _ball_joints, _continuous_branch
+    from synergy_addon.mocap.ik import _ball_joints, _continuous_branch
 
     model = model_from_skeleton(skeleton)
     ms = load_marker_set("plug_in_gait_full_body")
@@ -387,7 +387,7 @@ def check_throwing_recovery(folder, skeleton):
     """The checks of the throwing sample in ``folder`` (also run on a freshly generated copy)."""
     from synergy_addon.io import read_markers
     from synergy_addon.io.opensim import read_mot
-    from synergy_addon.motion import read_motion_any
+    from synergy_addon.mocap.motion import read_motion_any
 
     truth = read_mot(folder / "throwing.mot")
     # the precondition of the exact answers: the file's markers are the template on today's skeleton

@@ -6,8 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from synergy_addon.errors import InputError
-from synergy_addon.mjcf import (
+from synergy_addon.character.mjcf import (
     actuator_names,
     apply_muscle_parameters,
     build_mjcf,
@@ -16,8 +15,9 @@ from synergy_addon.mjcf import (
     muscle_length_range,
     write_mjcf,
 )
-from synergy_addon.muscles import hill_force, muscles_for, paper_arm_muscles
-from synergy_addon.skeleton import build_skeleton, segment_poses
+from synergy_addon.character.muscles import hill_force, muscles_for, paper_arm_muscles
+from synergy_addon.character.skeleton import build_skeleton, segment_poses
+from synergy_addon.errors import InputError
 
 
 @pytest.fixture(scope="module")

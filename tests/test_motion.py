@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from bvh_synth import CMU_NAMES, bvh_from_model
 
+from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.errors import InputError, SynergyWarning
 from synergy_addon.io.bvh import read_bvh, write_bvh
-from synergy_addon.motion import bvh_to_trajectory
-from synergy_addon.skeleton import build_skeleton
+from synergy_addon.mocap.motion import bvh_to_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -250,7 +250,7 @@ def test_generated_throwing_bvh_reads_back_to_its_mot(skeleton):
 
 def test_read_motion_any_reads_every_kind_onto_the_model(tmp_path, skeleton, shared_data):
     from synergy_addon.io.plain_csv import write_csv
-    from synergy_addon.motion import read_motion_any
+    from synergy_addon.mocap.motion import read_motion_any
     from synergy_addon.progress import CancelToken
 
     q = random_motion(skeleton, n=8)

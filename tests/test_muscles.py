@@ -6,8 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from synergy_addon.errors import InputError
-from synergy_addon.muscles import (
+from synergy_addon.character.muscles import (
     activation_dynamics,
     fiber_length,
     fiber_velocity,
@@ -19,6 +18,7 @@ from synergy_addon.muscles import (
     paper_arm_muscles,
     passive_force,
 )
+from synergy_addon.errors import InputError
 
 
 def test_paper_table_and_subsets():
@@ -127,7 +127,7 @@ def test_activation_dynamics():
 
 
 def test_holzbaur_table_matches_the_published_values():
-    from synergy_addon.muscles import HOLZBAUR_2005
+    from synergy_addon.character.muscles import HOLZBAUR_2005
 
     # Holzbaur, Murray & Delp 2005 (OpenSim arm26.osim for BIClong/TRIlong, the model's SIMM
     # muscle file for DELT1): F_o N, l_o m, l_t m, pennation deg.

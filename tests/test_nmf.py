@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from synergy_addon.emg import ProcessingSettings, process_emg
 from synergy_addon.errors import InputError
-from synergy_addon.nmf import (
+from synergy_addon.synergies.emg import ProcessingSettings, process_emg
+from synergy_addon.synergies.nmf import (
     cross_correlation,
     extract_synergies,
     fit_coefficients,
@@ -19,7 +19,7 @@ from synergy_addon.nmf import (
     vaf_curve,
     vaf_per_row,
 )
-from synergy_addon.synthetic import bump_coefficients, raw_emg_from_envelopes
+from synergy_addon.testing.synthetic import bump_coefficients, raw_emg_from_envelopes
 
 W_TRUE = np.array([[0.9, 0.1], [0.7, 0.2], [0.1, 0.8], [0.2, 0.9], [0.5, 0.5], [0.05, 0.6]])
 
@@ -261,7 +261,7 @@ def test_vaf_curve_tail_past_the_threshold_uses_one_restart():
 
 def test_pivoting_fallback_of_the_small_systems_is_exact():
     # Columns whose KKT point round-off hides from the enumeration go to pivoting: check it alone.
-    from synergy_addon.nmf import _bpp
+    from synergy_addon.synergies.nmf import _bpp
 
     rng = np.random.default_rng(15)
     for k in (1, 2, 3):

@@ -131,7 +131,7 @@ def test_results_folder(solved, tmp_path):
     # the MJCF loads in plain MuJoCo and replays the final stage from its controls
     import mujoco
 
-    from synergy_addon.simulate import replay
+    from synergy_addon.character.simulate import replay
 
     model = mujoco.MjModel.from_xml_path(str(out / "model.xml"))
     controls = np.loadtxt(out / "controls.csv", delimiter=",", skiprows=1)
@@ -289,8 +289,8 @@ def test_motion_from_the_bvh_equals_the_mot(solved):
 
 
 def test_an_unstable_raw_stage_is_reported_and_the_adaptation_goes_on(monkeypatch):
+    from synergy_addon.character.simulate import Simulator
     from synergy_addon.errors import SolverError
-    from synergy_addon.simulate import Simulator
 
     original = Simulator.run
     calls = {"n": 0}

@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from synergy_addon.character.muscles import activation_dynamics, muscles_for
+from synergy_addon.character.simulate import Character, Simulator, reduced_skeleton, replay
+from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.errors import InputError, SolverError
-from synergy_addon.generated import generated_throw
 from synergy_addon.metrics import r_squared
-from synergy_addon.muscles import activation_dynamics, muscles_for
 from synergy_addon.recording import JointTrajectory
-from synergy_addon.simulate import Character, Simulator, reduced_skeleton, replay
-from synergy_addon.skeleton import build_skeleton
+from synergy_addon.testing.generated import generated_throw
 
 
 @pytest.fixture(scope="module")

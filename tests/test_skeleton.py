@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from synergy_addon.character.skeleton import (
+    DUMAS_2007_MALE,
+    REFERENCE_HEIGHT_M,
+    build_skeleton,
+    segment_poses,
+)
 from synergy_addon.errors import InputError
-from synergy_addon.skeleton import DUMAS_2007_MALE, REFERENCE_HEIGHT_M, build_skeleton, segment_poses
 
 ARM = [
     "shoulder_flexion",

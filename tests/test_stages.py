@@ -7,13 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from synergy_addon.errors import Cancelled, InputError, SynergyWarning
-from synergy_addon.filters import activation_filter
-from synergy_addon.generated import generated_throw
-from synergy_addon.metrics import cross_correlation, normalised_cost, r_squared
-from synergy_addon.progress import CancelToken
-from synergy_addon.simulate import Character, Simulator
-from synergy_addon.stages import (
+from synergy_addon.adaptation.stages import (
     cma_es,
     identifiable,
     inverse_activation_filter,
@@ -21,6 +15,12 @@ from synergy_addon.stages import (
     optimise_parameters,
     raw_stage,
 )
+from synergy_addon.character.filters import activation_filter
+from synergy_addon.character.simulate import Character, Simulator
+from synergy_addon.errors import Cancelled, InputError, SynergyWarning
+from synergy_addon.metrics import cross_correlation, normalised_cost, r_squared
+from synergy_addon.progress import CancelToken
+from synergy_addon.testing.generated import generated_throw
 
 
 @pytest.fixture(scope="module")
@@ -186,8 +186,8 @@ def test_five_synergy_model_runs_through_both_stages(throw):
 
 def test_search_space_is_peak_torque_moment_arm_and_rest_lengths():
     """The unit box maps onto |r| F_o, r, l_mr and qr within the documented bounds, and back."""
-    from synergy_addon.muscles import paper_arm_muscles
-    from synergy_addon.stages import _ParameterSpace
+    from synergy_addon.adaptation.stages import _ParameterSpace
+    from synergy_addon.character.muscles import paper_arm_muscles
 
     ms = paper_arm_muscles()
     space = _ParameterSpace(ms, ms.dofs, max_torque_ratio=4.0)
@@ -215,8 +215,8 @@ def test_search_space_is_peak_torque_moment_arm_and_rest_lengths():
 
 
 def test_design_start_takes_the_best_point_per_dof_block():
-    from synergy_addon.muscles import paper_arm_muscles
-    from synergy_addon.stages import _design_start, _ParameterSpace
+    from synergy_addon.adaptation.stages import _design_start, _ParameterSpace
+    from synergy_addon.character.muscles import paper_arm_muscles
 
     ms = paper_arm_muscles()
     space = _ParameterSpace(ms, ms.dofs)

@@ -204,7 +204,7 @@ def test_the_whole_body_throws(truth):
 
 
 def test_markers_sit_on_the_skeleton_playing_the_motion():
-    from synergy_addon.skeleton import build_skeleton, segment_poses
+    from synergy_addon.character.skeleton import build_skeleton, segment_poses
 
     gen = _generator()
     sk = build_skeleton(1.86, 72.0)
@@ -229,8 +229,8 @@ def test_config_windows_are_the_generated_throws(truth):
 def test_extraction_recovers_the_generator_synergies(truth):
     from dataclasses import replace
 
-    from synergy_addon.emg import ProcessingSettings, TrialSet, process_emg
-    from synergy_addon.nmf import extract_synergies, match_synergies
+    from synergy_addon.synergies.emg import ProcessingSettings, TrialSet, process_emg
+    from synergy_addon.synergies.nmf import extract_synergies, match_synergies
 
     cfg = load_config(SAMPLES / "configs" / "throwing.toml")
     rec = read_emg(SAMPLE / "throwing.c3d", channels=list(cfg.emg.muscles.values()))
@@ -249,8 +249,8 @@ def test_extraction_recovers_the_generator_synergies(truth):
 def test_the_bvh_decodes_to_the_same_coordinates_as_the_mot():
     import warnings
 
-    from synergy_addon.motion import bvh_to_trajectory
-    from synergy_addon.skeleton import build_skeleton
+    from synergy_addon.character.skeleton import build_skeleton
+    from synergy_addon.mocap.motion import bvh_to_trajectory
 
     sk = build_skeleton(1.86, 72.0)
     bvh = read_bvh(SAMPLE / "throwing.bvh")

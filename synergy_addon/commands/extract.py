@@ -30,9 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..emg import ProcessingSettings, TrialSet, looks_like_envelopes, parse_windows, process_emg
 from ..errors import InputError, SynergyWarning
-from ..nmf import (
+from ..progress import CancelToken, ProgressCallback, TerminalProgress, no_progress, subrange
+from ..recording import Recording
+from ..synergies.emg import ProcessingSettings, TrialSet, looks_like_envelopes, parse_windows, process_emg
+from ..synergies.nmf import (
     DEFAULT_AGREE,
     DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
@@ -42,8 +44,6 @@ from ..nmf import (
     suggest_n,
     vaf_curve,
 )
-from ..progress import CancelToken, ProgressCallback, TerminalProgress, no_progress, subrange
-from ..recording import Recording
 
 NAME = "extract"
 HELP = "Extract muscle synergies W and coefficients C from an EMG recording (NMF, VAF curve, plots)."

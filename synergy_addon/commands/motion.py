@@ -102,12 +102,12 @@ def convert(
     offset_stiffness: float = 0.1,
 ) -> tuple[dict[str, bytes], str]:
     """Convert ``path`` to the model's coordinates; returns {file name: content} and a text summary."""
+    from ..character.skeleton import build_skeleton
     from ..io._files import read_text
     from ..io.opensim import write_mot
     from ..io.plain_csv import write_csv
-    from ..motion import read_motion_any
+    from ..mocap.motion import read_motion_any
     from ..progress import no_progress
-    from ..skeleton import build_skeleton
 
     progress = progress or no_progress
     path = Path(path)

@@ -30,8 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import InputError
-from .recording import Recording
+from ..errors import InputError
+from ..recording import Recording
 
 
 def ecg_template(rate_hz: float) -> np.ndarray:

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, unknown_name_message
+from ..errors import InputError, unknown_name_message
 
 # Unit axes of the global frame (rest pose).
 _F = (1.0, 0.0, 0.0)  # forward

@@ -32,9 +32,9 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from .errors import ConfigError, InputError, SynergyWarning, unknown_name_message
-from .progress import CancelToken, ProgressCallback, no_progress, subrange
-from .recording import Recording
+from ..errors import ConfigError, InputError, SynergyWarning, unknown_name_message
+from ..progress import CancelToken, ProgressCallback, no_progress, subrange
+from ..recording import Recording
 
 NORMALISATIONS = ("peak", "mvc", "none")
 ECG_METHODS = ("none", "ica", "highpass")

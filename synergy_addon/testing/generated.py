@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .muscles import MuscleSet, paper_arm_muscles
-from .recording import JointTrajectory
-from .skeleton import Skeleton, build_skeleton
+from ..character.muscles import MuscleSet, paper_arm_muscles
+from ..character.skeleton import Skeleton, build_skeleton
+from ..recording import JointTrajectory
 
 
 @dataclass
@@ -75,7 +75,7 @@ def generated_throw(
     skeleton: Skeleton | None = None, *, duration_s: float = 2.0, rate_hz: float = 100.0, reduced: bool = True
 ) -> GeneratedThrow:
     """Build the generated throw (about a second of simulation)."""
-    from .simulate import Character, Simulator
+    from ..character.simulate import Character, Simulator
 
     skeleton = skeleton or build_skeleton()
     t = np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz

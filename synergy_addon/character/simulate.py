@@ -47,7 +47,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .errors import InputError, SolverError, SynergyWarning
+from ..errors import InputError, SolverError, SynergyWarning
+from ..recording import JointTrajectory
 from .mjcf import (
     actuator_names,
     apply_muscle_parameters,
@@ -57,7 +58,6 @@ from .mjcf import (
     driven_dofs,
 )
 from .muscles import MuscleSet, activation_dynamics
-from .recording import JointTrajectory
 from .skeleton import Skeleton
 
 TRACKING_LIMIT_RAD = np.deg2rad(5.0)  # a driven DoF further than this from the recording: unstable

@@ -22,7 +22,7 @@ full-body models do):
 Signs (positive): shoulder and hip flexion, adduction, internal rotation;
 elbow flexion; pronation; wrist flexion (palm-ward), ulnar deviation; lumbar
 extension; knee flexion; ankle dorsiflexion. These are the signs of the
-skeleton's axes (see :mod:`synergy_addon.skeleton`).
+skeleton's axes (see :mod:`synergy_addon.character.skeleton`).
 
 The BVH rest pose need not be the anatomical one: a T-pose or A-pose rest is
 handled by taking each segment's rest frame as the anatomical frame swung
@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, SynergyWarning
-from .io.bvh import BVHFile, guess_bone_mapping, matrix_to_euler
+from ..character.skeleton import Skeleton, build_skeleton
+from ..errors import InputError, SynergyWarning
+from ..io.bvh import BVHFile, guess_bone_mapping, matrix_to_euler
+from ..progress import CancelToken, ProgressCallback, no_progress
+from ..recording import JointTrajectory, MarkerRecording
 from .markers import MarkerSet, available_marker_sets, load_marker_set
-from .progress import CancelToken, ProgressCallback, no_progress
-from .recording import JointTrajectory, MarkerRecording
-from .skeleton import Skeleton, build_skeleton
 
 # Joint groups: (child model segment whose BVH bone is read, parent model segment, DoF-carrying
 # model segments, Cardan order of the skeleton axes, the DoF position of each angle in it).
@@ -227,8 +227,8 @@ class MotionReport:
     Attributes:
         kind: ``"bvh"``, ``"markers"`` or ``"coordinates"`` (.mot/.sto/.csv of joint angles).
         summary: one paragraph for a terminal (the marker residual table included).
-        ik, calibration: the marker fit (:class:`synergy_addon.ik.IKResult`,
-            :class:`synergy_addon.ik.Calibration`); None for other inputs.
+        ik, calibration: the marker fit (:class:`synergy_addon.mocap.ik.IKResult`,
+            :class:`synergy_addon.mocap.ik.Calibration`); None for other inputs.
         marker_set: the template used (marker input); lab_frame: the lab frame used.
         notes: sentences on what was guessed, dropped, filled or left unsolved.
     """
@@ -261,7 +261,7 @@ def read_motion_any(
     * ``.bvh``: :func:`read_bvh` then :func:`bvh_to_trajectory` with ``mapping``
       (model segment -> bone, a dict or a TOML/JSON file; default guessed from names);
     * ``.c3d``, ``.trc``, Vicon Nexus ``.csv``: the calibrated marker fit
-      :func:`synergy_addon.ik.fit_markers`, honouring the template's ``lab_frame``
+      :func:`synergy_addon.mocap.ik.fit_markers`, honouring the template's ``lab_frame``
       and ``[model]`` table. ``marker_set``: a template name, file or
       :class:`MarkerSet` (default: the shipped template sharing most labels).
       ``static``: a static trial (path or :class:`MarkerRecording`), a frame range
@@ -282,7 +282,7 @@ def read_motion_any(
     skeleton = skeleton or build_skeleton()
     ext = path.suffix.lower()
     if ext == ".bvh":
-        from .io.bvh import read_bvh
+        from ..io.bvh import read_bvh
 
         bvh = read_bvh(path)
         progress(0.5, "reading BVH")
@@ -293,14 +293,14 @@ def read_motion_any(
         return traj, MotionReport("bvh", text, notes=list(traj.notes))
     if ext in (".mot", ".sto") or (ext == ".csv" and not _is_marker_csv(path)):
         if ext == ".csv":
-            from .io.plain_csv import read_plain_csv
+            from ..io.plain_csv import read_plain_csv
 
             rec = read_plain_csv(path)
             raw = JointTrajectory(
                 rec.channels, rec.rate_hz, rec.data, rec.start_time_s, str(path), list(rec.notes)
             )
         else:
-            from .io import read_motion
+            from ..io import read_motion
 
             raw = read_motion(path)
         traj = coordinates_onto_model(raw, skeleton)
@@ -309,8 +309,8 @@ def read_motion_any(
         return traj, MotionReport("coordinates", text, notes=list(traj.notes))
     if ext not in (".c3d", ".trc", ".csv"):
         raise InputError("motion files are .bvh, .c3d, .trc, .csv, .mot or .sto", path=path)
+    from ..io import read_markers
     from .ik import fit_markers
-    from .io import read_markers
 
     rec = read_markers(path)
     if isinstance(marker_set, MarkerSet):
@@ -365,7 +365,7 @@ def read_motion_any(
 
 
 def _is_marker_csv(path: Path) -> bool:
-    from .io import _sniff
+    from ..io import _sniff
 
     return _sniff(path) == "nexus"
 

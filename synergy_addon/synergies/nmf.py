@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, SolverError
-from .progress import CancelToken, ProgressCallback, no_progress, subrange
+from ..errors import InputError, SolverError
+from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 
 DEFAULT_RESTARTS = 10
 DEFAULT_TOL = 1e-6

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
 
-from .errors import InputError
+from ..errors import InputError
 
 TAU_ACT = 0.050
 TAU_NE = 0.001

@@ -17,7 +17,7 @@ and a ``[model]`` table (``root``, ``dofs``, ``calibration_pose =
 Segment frames follow the model convention of docs/motion.md: origin at the
 proximal joint centre, X anterior, Y to the subject's left, Z superior,
 parallel to the global frame in the anatomical posture. Offsets are
-starting values: :func:`synergy_addon.ik.calibrate` fits them per subject.
+starting values: :func:`synergy_addon.mocap.ik.calibrate` fits them per subject.
 
 Labels in a recording are matched to the set exactly first, then without a
 ``Subject:`` prefix (Vicon Nexus writes ``Daphnee:STER``), then ignoring
@@ -35,11 +35,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, SynergyWarning, unknown_name_message
-from .recording import MarkerRecording
+from ..errors import InputError, SynergyWarning, unknown_name_message
+from ..recording import MarkerRecording
 
 # samples/markersets beside the solver package (repository root / extension root)
-TEMPLATE_DIR = Path(__file__).resolve().parents[1] / "samples" / "markersets"
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "samples" / "markersets"
 
 
 @dataclass

@@ -3,7 +3,7 @@
 The paper estimated the joint coordinates from Vicon markers "with an inverse
 kinematics method allowing the segment lengths and marker positions to be
 calibrated" (Muller et al., ISBS 2015). This module does the same on the
-skeleton of :mod:`synergy_addon.skeleton`:
+skeleton of :mod:`synergy_addon.character.skeleton`:
 
 * :func:`calibrate` alternates two steps on a static trial or a frame range:
   (1) inverse kinematics of the calibration frames with the current model;
@@ -17,7 +17,7 @@ skeleton of :mod:`synergy_addon.skeleton`:
   weighted least-squares fit of the model markers to the measured ones, with
   joint limits (an active set), warm-started from the previous frame, with
   an analytic Jacobian from the numpy forward kinematics below (the same
-  composition as :func:`synergy_addon.skeleton.segment_poses`). Each frame
+  composition as :func:`synergy_addon.character.skeleton.segment_poses`). Each frame
   keeps the Cardan branch of its three-rotation joints nearest its warm
   start (no 180 deg flips near the singular pose), and a frame that fits far
   worse than its neighbours (a fast movement took it out of the warm
@@ -42,11 +42,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import InputError, SolverError, SynergyWarning
+from ..character.skeleton import Skeleton, build_skeleton
+from ..errors import InputError, SolverError, SynergyWarning
+from ..progress import CancelToken, ProgressCallback, no_progress, subrange
+from ..recording import JointTrajectory, MarkerRecording
 from .markers import MarkerSet
-from .progress import CancelToken, ProgressCallback, no_progress, subrange
-from .recording import JointTrajectory, MarkerRecording
-from .skeleton import Skeleton, build_skeleton
 
 # Rotation from a lab frame to the model frame (X forward, Y left, Z up).
 LAB_FRAMES = {
@@ -126,7 +126,7 @@ class KinematicModel:
 
     def body_index(self, name: str) -> int:
         if name not in self.bodies:
-            from .errors import unknown_name_message
+            from ..errors import unknown_name_message
 
             raise InputError(unknown_name_message("segment", name, self.bodies))
         return self.bodies.index(name)
@@ -446,7 +446,7 @@ def _root_pose_guess(problem: _Problem, target: np.ndarray, q: np.ndarray) -> np
     slide_dofs = [k for k in root_dofs if not model.dof_is_rotation[k]]
     q = q.copy()
     if len(rot_dofs) == 3:
-        from .io.bvh import matrix_to_euler
+        from ..io.bvh import matrix_to_euler
 
         axes = model.dof_axes[rot_dofs]
         idx = np.abs(axes).argmax(1)

@@ -36,7 +36,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .errors import InputError, SolverError
+from ..errors import InputError, SolverError
 from .muscles import Muscle, MuscleSet
 from .skeleton import Skeleton
 

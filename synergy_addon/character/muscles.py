@@ -45,7 +45,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import InputError, unknown_name_message
+from ..errors import InputError, unknown_name_message
 
 # Holzbaur, Murray & Delp (2005), Ann Biomed Eng 33(6):829-840, Table (the
 # OpenSim/SIMM upper-extremity model): max isometric force F_o (N), optimal

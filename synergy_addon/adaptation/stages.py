@@ -100,12 +100,12 @@ from scipy.interpolate import BSpline
 from scipy.optimize import least_squares, minimize
 from scipy.signal import lfilter
 
-from .errors import Cancelled, InputError, SynergyWarning
-from .filters import TAU_ACT, TAU_NE, activation_filter, filter_coefficients
-from .metrics import CrossCorrelation, cross_correlation, r_squared
-from .muscles import MuscleSet
-from .progress import CancelToken, ProgressCallback, no_progress, subrange
-from .simulate import Simulator
+from ..character.filters import TAU_ACT, TAU_NE, activation_filter, filter_coefficients
+from ..character.muscles import MuscleSet
+from ..character.simulate import Simulator
+from ..errors import Cancelled, InputError, SynergyWarning
+from ..metrics import CrossCorrelation, cross_correlation, r_squared
+from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 
 UNSTABLE_COST = 1e3
 # Stage 3's penalty on the log-gains: their variation in time (which changes

@@ -1,0 +1,1 @@
+"""Muscle synergies from EMG: Appendix A processing (:mod:`.emg`) and NMF (:mod:`.nmf`)."""
