@@ -4,14 +4,15 @@ and survives the TOML round trip; the muscle table's edits reach the solver."""
 from __future__ import annotations
 
 import pytest
-from conftest import SAMPLES
+from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
 from test_blender_support import run_blender
 
-C3D = SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d"
+C3D = ARM_LIFTING_C3D
 BVH = SAMPLES / "throwing" / "throwing.bvh"
 THROWING = SAMPLES / "configs" / "throwing.toml"
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_config_from_panels_round_trips_field_by_field(tmp_path):
     result = run_blender(

@@ -10,13 +10,14 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import ARM_LIFTING_C3D, REPO, needs_arm_lifting
 from test_blender_support import run_blender
 
-C3D = REPO / "samples" / "pyomeca_arm_lifting" / "markers_analogs.c3d"
+C3D = ARM_LIFTING_C3D
 MUSCLES = ["Delt_ant", "Delt_med", "Delt_post", "Biceps", "Triceps", "Trap_sup"]
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_import_real_c3d_extract_save_reload(tmp_path):
     blend = tmp_path / "scene.blend"
@@ -87,6 +88,7 @@ def test_import_real_c3d_extract_save_reload(tmp_path):
     assert np.allclose(np.array(json.loads(out.stdout)), W, atol=1e-10)
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_extract_matches_command_line(tmp_path):
     commands = REPO / "synergy_addon" / "commands"
@@ -132,6 +134,7 @@ def test_extract_matches_command_line(tmp_path):
     assert np.allclose(np.array(result["W"]), W_cli, atol=1e-6)
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_bad_input_reports_and_changes_nothing(tmp_path):
     bogus = tmp_path / "not_emg.c3d"

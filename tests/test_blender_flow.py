@@ -9,13 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bvh_synth import bvh_from_model
-from conftest import SAMPLES
+from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
 from test_blender_support import run_blender
 
 from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.io.bvh import write_bvh
 
-C3D = SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d"
+C3D = ARM_LIFTING_C3D
 WINDOW = (1.0, 2.2)
 
 
@@ -32,6 +32,7 @@ def lifting_bvh(path) -> None:
     write_bvh(path, bvh_from_model(skeleton, q, rate_hz=100.0, t_pose=True))
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 @pytest.mark.slow
 def test_new_user_session_end_to_end(tmp_path):

@@ -4,9 +4,11 @@ cancellation, errors, and the synchronous path of background mode."""
 from __future__ import annotations
 
 import pytest
+from conftest import needs_arm_lifting
 from test_blender_support import run_blender
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_worker_thread_messages_cancel_and_errors(tmp_path):
     result = run_blender(
@@ -72,7 +74,7 @@ def test_worker_thread_messages_cancel_and_errors(tmp_path):
         RESULT["cancel_nothing"] = list(bpy.ops.synergy.cancel_job())
         """.replace(
             "{c3d!r}",
-            repr(str(__import__("conftest").SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d")),
+            repr(str(__import__("conftest").ARM_LIFTING_C3D)),
         ),
         tmp_path,
     )

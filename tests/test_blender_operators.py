@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SAMPLES
+from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
 from test_blender_support import run_blender
 
 BVH = SAMPLES / "throwing" / "throwing.bvh"
-C3D = SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d"
+C3D = ARM_LIFTING_C3D
 
 # operator -> the test that runs it
 COVERED = {
@@ -35,6 +35,7 @@ def test_every_operator_has_a_test(tmp_path):
     assert sorted(COVERED) == result["ops"]
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 def test_windows_and_motion_import(tmp_path):
     if not BVH.exists():

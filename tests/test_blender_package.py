@@ -13,9 +13,9 @@ import tomllib
 import zipfile
 
 import pytest
-from conftest import REPO, SAMPLES
+from conftest import ARM_LIFTING_C3D, REPO, SAMPLES, needs_arm_lifting
 
-C3D = SAMPLES / "pyomeca_arm_lifting" / "markers_analogs.c3d"
+C3D = ARM_LIFTING_C3D
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +60,7 @@ def test_zip_holds_the_extension_and_its_wheels(linux_zip):
     assert tomllib.loads((REPO / "blender_manifest.toml").read_text())["wheels"] == []
 
 
+@needs_arm_lifting
 @pytest.mark.blender
 @pytest.mark.slow
 def test_install_enable_and_run_from_the_zip(linux_zip, tmp_path):

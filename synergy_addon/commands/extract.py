@@ -357,7 +357,7 @@ def summary(result: Extraction) -> str:
 
 
 EXAMPLES = """examples:
-  python -m synergy_addon extract samples/pyomeca_arm_lifting/markers_analogs.c3d
+  python -m synergy_addon extract ../shared/data/pyomeca_arm_lifting/markers_analogs.c3d
   python -m synergy_addon extract trial.c3d --muscles Delt_ant Biceps Triceps --n 2 --out arm
   python -m synergy_addon extract throws.c3d --events Start Stop --mvc mvc.c3d
   python -m synergy_addon extract activations.sto --envelope
