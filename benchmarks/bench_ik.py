@@ -36,6 +36,9 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--block", type=int, default=8, help="frames solved together per batch")
     parser.add_argument("--figures", help="folder for motion_checks.png (real-data checks)")
+    parser.add_argument(
+        "--cardan", action="store_true", help="step the shoulders in their Cardan angles (gimbal_free=False)"
+    )
     args = parser.parse_args()
     skeleton = build_skeleton()
     model = model_from_skeleton(skeleton)
@@ -45,16 +48,46 @@ def main() -> int:
     best = np.inf
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        res = solve_ik(rec, marker_set, model, block=args.block)
+        res = solve_ik(rec, marker_set, model, block=args.block, gimbal_free=not args.cardan)
         best = min(best, time.perf_counter() - t0)
     err = np.degrees(np.sqrt(np.mean((res.trajectory.values - q)[model.dof_is_rotation] ** 2)))
     rms = np.mean([r.rms_mm for r in res.residuals])
     print(f"IK: {len(marker_set.markers)} markers, {model.n_dofs} DoF, {args.frames} frames")
     print(f"best of {args.repeat}: {best:.3f} s = {args.frames / best:.0f} frames/s (target >= 500)")
     print(f"joint-angle RMS error {err:.2f} deg, marker residual {rms:.2f} mm (1 mm noise per coordinate)")
+    pitch_figures(not args.cardan)
     if args.figures:
         real_data_figure(Path(args.figures))
     return 0
+
+
+def pitch_figures(gimbal_free: bool) -> None:
+    """The GENERATED overhead pitch at 360 Hz (1 mm noise): shoulder flexion's largest jump and error."""
+    import warnings
+    from dataclasses import replace
+
+    from synergy_addon.errors import SynergyWarning
+    from synergy_addon.testing.pitch import generated_pitch
+
+    p = generated_pitch()
+    noisy = p.markers.positions + np.random.default_rng(0).normal(0.0, 0.001, p.markers.positions.shape)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        res = solve_ik(
+            replace(p.markers, positions=noisy),
+            p.marker_set,
+            model_from_skeleton(p.skeleton),
+            gimbal_free=gimbal_free,
+        )
+    took = time.perf_counter() - t0
+    ours = np.degrees(res.trajectory.coordinate("shoulder_flexion_r"))
+    truth = np.degrees(p.truth.coordinate("shoulder_flexion_r"))
+    print(
+        f"pitch (GENERATED, {p.markers.n_frames} frames at 360 Hz, {p.markers.n_frames / took:.0f} frames/s): "
+        f"shoulder flexion max jump {np.max(np.abs(np.diff(ours))):.2f} deg/frame (truth "
+        f"{np.max(np.abs(np.diff(truth))):.2f}), max error {np.max(np.abs(ours - truth)):.2f} deg (targets 5, 2)"
+    )
 
 
 def real_data_figure(folder: Path) -> None:

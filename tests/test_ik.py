@@ -9,7 +9,8 @@ import pytest
 
 from synergy_addon.character.skeleton import build_skeleton, segment_poses
 from synergy_addon.errors import Cancelled, InputError, SynergyWarning
-from synergy_addon.mocap.ik import _Problem, calibrate, model_from_skeleton, solve_ik
+from synergy_addon.mocap.ik import calibrate, model_from_skeleton, solve_ik
+from synergy_addon.mocap.kinematics import MarkerProblem
 from synergy_addon.mocap.markers import MarkerDef, load_marker_set
 from synergy_addon.progress import CancelToken
 from synergy_addon.recording import MarkerRecording
@@ -53,7 +54,7 @@ def smooth_motion(skeleton, n, rate=100.0, seed=0, amplitude=0.25):
 
 
 def synthetic_markers(model, marker_set, q, noise_m=0.0, seed=1):
-    x = _Problem(model, marker_set).markers(q.T)[0]
+    x = MarkerProblem(model, marker_set).markers(q.T)[0]
     x = x + np.random.default_rng(seed).normal(0.0, noise_m, x.shape)
     return MarkerRecording(marker_set.names, 100.0, x, source="synthetic")
 
@@ -76,7 +77,7 @@ def test_forward_kinematics_matches_the_skeleton(skeleton):
 
 def test_analytic_jacobian_matches_finite_differences(skeleton):
     model = model_from_skeleton(skeleton)
-    problem = _Problem(model, full_body_set())
+    problem = MarkerProblem(model, full_body_set())
     q = np.random.default_rng(3).uniform(-0.6, 0.6, model.n_dofs)
     x, _, _, axis_w, origin_w = problem.markers(q)
     jac = problem.jacobian(x, axis_w, origin_w)
@@ -350,11 +351,12 @@ def test_gap_in_an_unrelated_marker_does_not_unsolve_weak_dof(skeleton):
 def test_ball_joint_branches_are_the_same_rotation_and_stay_continuous(skeleton):
     # (a, b, c) and (a + pi, pi - b, c + pi) put every marker at the same place; the one nearest
     # the previous frame is kept, so a solve passing near b = -90 deg does not flip by 180 deg
-    from synergy_addon.mocap.ik import _ball_joints, _continuous_branch
+    from synergy_addon.mocap.joints import ball_joints as _ball_joints
+    from synergy_addon.mocap.joints import continuous_branch as _continuous_branch
 
     model = model_from_skeleton(skeleton)
     ms = load_marker_set("plug_in_gait_full_body")
-    problem = _Problem(model, ms)
+    problem = MarkerProblem(model, ms)
     balls = _ball_joints(model)
     names = {model.dof_names[t[0]] for t in balls}
     assert {"pelvis_tilt", "lumbar_extension", "shoulder_flexion_r", "hip_flexion_l"} <= names
@@ -396,7 +398,7 @@ def check_throwing_recovery(folder, skeleton):
     model = model_from_skeleton(skeleton)
     q_true = np.array([truth.coordinate(d) for d in model.dof_names]).T
     n = min(len(q_true), len(measured))
-    off = np.linalg.norm(_Problem(model, used).markers(q_true[:n:50])[0] - measured[:n:50], axis=-1).max()
+    off = np.linalg.norm(MarkerProblem(model, used).markers(q_true[:n:50])[0] - measured[:n:50], axis=-1).max()
     if off > 1e-4:
         pytest.skip(
             f"samples/throwing is not on today's skeleton (markers {off * 1000:.1f} mm off): "

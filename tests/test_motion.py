@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 from bvh_synth import CMU_NAMES, bvh_from_model
+from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
 
 from synergy_addon.character.skeleton import build_skeleton
 from synergy_addon.errors import InputError, SynergyWarning
@@ -137,7 +138,7 @@ def test_cli_bvh_to_mot_and_csv(tmp_path, skeleton, capsys):
     write_bvh(src, bvh_from_model(skeleton, q))
     out = tmp_path / "out"
     assert _run_cli([src, "--out", out]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["take.csv", "take.mot"]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["take.csv", "take.mot"]
     mot = _read_mot(out / "take.mot")
     assert mot.names == skeleton.dof_names
     np.testing.assert_allclose(mot.values, q, atol=1e-6)
@@ -150,9 +151,16 @@ def test_cli_bvh_to_mot_and_csv(tmp_path, skeleton, capsys):
 def test_cli_trc_with_the_arm26_template(tmp_path, shared_data, capsys):
     src = shared_data / "opensim_arm26" / "arm26_elbow_flex.trc"
     out = tmp_path / "arm"
-    assert _run_cli([src, "--markers", "opensim_arm26", "--out", out]) == 0
-    printed = capsys.readouterr().out
-    assert "r_radius_styloid" in printed and "IK residual RMS" in printed
+    # three markers cannot observe the wrist, a muscle-driven DoF: refused, unless allowed
+    assert _run_cli([src, "--markers", "opensim_arm26", "--out", out]) == 1
+    err = capsys.readouterr().err
+    assert "arm26_elbow_flex.trc" in err and "wrist_flexion_r" in err and "--allow-missing" in err
+    assert not out.exists()
+    assert _run_cli([src, "--markers", "opensim_arm26", "--allow-missing", "--out", out]) == 0
+    captured = capsys.readouterr()
+    assert "wrist_flexion_r" in captured.err and "left at 0" in captured.err  # the console warning
+    printed = captured.out
+    assert "r_radius_styloid" in printed and "marker RMS" in printed
     mot = _read_mot(out / "arm26_elbow_flex.mot")
     ref = _read_mot(shared_data / "opensim_arm26" / "arm26_InverseKinematics.mot")
     assert np.corrcoef(mot.coordinate("elbow_flexion_r"), ref.coordinate("r_elbow_flex"))[0, 1] > 0.99
@@ -211,8 +219,14 @@ def test_cli_mot_keeps_the_model_dof(tmp_path, skeleton, capsys):
     rows = [q[skeleton.dof_index("elbow_flexion_r")], q[skeleton.dof_index("knee_angle_l")], np.ones(6)]
     write_mot(src, JointTrajectory(names, 50.0, np.array(rows)))
     out = tmp_path / "o"
-    assert _run_cli([src, "--out", out]) == 0
-    assert "columns not in the model dropped: r_elbow_flex" in capsys.readouterr().err
+    assert _run_cli([src, "--out", out]) == 1  # shoulder and wrist flexion (muscle-driven) are not there
+    err = capsys.readouterr().err
+    assert (
+        "shoulder_flexion_r, wrist_flexion_r" in err
+        and "columns not in the model dropped: r_elbow_flex" in err
+    )
+    assert _run_cli([src, "--allow-missing", "--out", out]) == 0
+    assert "left at 0" in capsys.readouterr().err
     mot = _read_mot(out / "coords.mot")
     assert mot.names == skeleton.dof_names
     np.testing.assert_allclose(
@@ -269,8 +283,13 @@ def test_read_motion_any_reads_every_kind_onto_the_model(tmp_path, skeleton, sha
     # markers: the template's lab frame (y_up) and [model] table (a 2-DoF arm chain) are honoured
     trc = shared_data / "opensim_arm26" / "arm26_elbow_flex.trc"
     stages = []
+    arm26 = ("shoulder_flexion_r", "elbow_flexion_r")  # the two DoF the template observes
     traj, report = read_motion_any(
-        trc, marker_set="opensim_arm26", skeleton=skeleton, progress=lambda f, s: stages.append(s)
+        trc,
+        marker_set="opensim_arm26",
+        skeleton=skeleton,
+        required_dofs=arm26,
+        progress=lambda f, s: stages.append(s),
     )
     assert report.kind == "markers" and report.lab_frame == "y_up"
     assert report.calibration.rms_mm < 10.0 and "r_radius_styloid" in report.summary
@@ -279,16 +298,94 @@ def test_read_motion_any_reads_every_kind_onto_the_model(tmp_path, skeleton, sha
     assert {"calibration", "inverse kinematics"} <= set(stages)
     # a frame range out of the trial and a cancelled fit are clear errors
     with pytest.raises(InputError, match="outside the"):
-        read_motion_any(trc, marker_set="opensim_arm26", static="5:100000")
+        read_motion_any(trc, marker_set="opensim_arm26", static="5:100000", required_dofs=arm26)
     token = CancelToken()
     token.cancel()
     from synergy_addon.errors import Cancelled
 
     with pytest.raises(Cancelled):
-        read_motion_any(trc, marker_set="opensim_arm26", cancel=token)
+        read_motion_any(trc, marker_set="opensim_arm26", cancel=token, required_dofs=arm26)
     with pytest.raises(InputError, match="no bone named 'NoSuchBone'"):
-        read_motion_any(bvh, skeleton=skeleton, mapping={"pelvis": "NoSuchBone"})
+        read_motion_any(bvh, skeleton=skeleton, mapping={"pelvis": "NoSuchBone"}, allow_missing=True)
     other = tmp_path / "take.xyz"
     other.write_text("1 2 3\n")
     with pytest.raises(InputError, match="motion files are"):
         read_motion_any(other)
+
+
+def test_the_same_trc_gives_the_same_angles_through_motion_and_solve(tmp_path, shared_data):
+    """One reader: the motion command and solve's read_pipeline_motion agree on a TRC."""
+    from synergy_addon.character.skeleton import build_skeleton
+    from synergy_addon.config import default_config
+    from synergy_addon.pipeline import read_pipeline_motion
+
+    trc = shared_data / "opensim_arm26" / "arm26_elbow_flex.trc"
+    out = tmp_path / "m"
+    assert _run_cli([trc, "--markers", "opensim_arm26", "--allow-missing", "--out", out]) == 0
+    via_motion = _read_mot(out / "arm26_elbow_flex.mot")
+    config = default_config()
+    config.motion.file = trc
+    config.motion.markers = "opensim_arm26"
+    config.motion.allow_missing = True
+    via_solve = read_pipeline_motion(config, build_skeleton(height_m=1.86))
+    for dof in ("shoulder_flexion_r", "elbow_flexion_r"):
+        # the .mot keeps 6 significant digits of degrees
+        np.testing.assert_allclose(via_solve.coordinate(dof), via_motion.coordinate(dof), atol=1e-5)
+    assert np.ptp(np.degrees(via_solve.coordinate("elbow_flexion_r"))) > 60.0
+    # solve refuses the unobserved wrist unless [motion] allow_missing, as the command does
+    config.motion.allow_missing = False
+    with pytest.raises(InputError, match="wrist_flexion_r"):
+        read_pipeline_motion(config, build_skeleton(height_m=1.86))
+
+
+def test_units_rad_on_a_mot_marked_in_degrees_keeps_the_numbers(tmp_path):
+    from synergy_addon.io.opensim import write_mot
+    from synergy_addon.mocap.reader import read_motion_table
+    from synergy_addon.recording import JointTrajectory
+
+    src = tmp_path / "deg.mot"
+    write_mot(src, JointTrajectory(["elbow_flexion_r"], 10.0, np.array([[0.1, 0.5, 1.0]])), in_degrees=True)
+    as_file = read_motion_table(src)
+    np.testing.assert_allclose(as_file.values[0], [0.1, 0.5, 1.0], atol=1e-6)
+    # the file says degrees (5.73, 28.6, 57.3); the config says those numbers are radians
+    overridden = read_motion_table(src, units="rad")
+    np.testing.assert_allclose(overridden.values[0], np.degrees([0.1, 0.5, 1.0]), rtol=1e-5)
+    assert not np.allclose(overridden.values, as_file.values)
+
+
+# At 100 Hz a human joint turning faster than 1000 deg/s is not motion but a branch change, a
+# wrap or a jump of the fit: the simulator's drives would have to follow it (the solve failed so).
+MAX_JUMP_DEG_100HZ = 10.0
+
+
+def _largest_jump_deg(values: np.ndarray, rotation_rows: list[int]) -> tuple[float, int]:
+    """The largest frame-to-frame change of the rotation DoF (deg) and the row it is on."""
+    jumps = np.nanmax(np.abs(np.diff(values[rotation_rows], axis=1)), axis=1)
+    k = int(np.argmax(jumps))
+    return float(np.degrees(jumps[k])), rotation_rows[k]
+
+
+@needs_arm_lifting
+def test_arm_lifting_ik_moves_every_dof_by_bounded_steps_at_100_hz():
+    """The solve's own motion reading (subject size, marker set) gives DoF a drive can follow."""
+    from dataclasses import replace
+
+    from synergy_addon.config import load_config
+    from synergy_addon.mocap.reader import read_configured_motion
+
+    cfg = load_config(SAMPLES / "configs" / "arm_lifting.toml")
+    skeleton = build_skeleton(cfg.subject.height_m, cfg.subject.mass_kg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)  # the recording's marker gaps
+        traj = read_configured_motion(replace(cfg.motion, file=ARM_LIFTING_C3D), skeleton, source=cfg.source)
+    assert traj.rate_hz == pytest.approx(100.0) and traj.n_frames == 580
+    rows = [traj.names.index(d.name) for d in skeleton.dofs if d.type == "rotation" and d.name in traj.names]
+    jump, row = _largest_jump_deg(traj.values, rows)
+    assert jump <= MAX_JUMP_DEG_100HZ, (traj.names[row], jump)
+    assert np.ptp(np.degrees(traj.coordinate("shoulder_flexion_r"))) > 60.0  # the arm does lift
+    # negative control: one frame of the pelvis on its other Cardan branch (the same posture)
+    broken = traj.values.copy()
+    tilt, lst, rot = (traj.names.index(n) for n in ("pelvis_tilt", "pelvis_list", "pelvis_rotation"))
+    f = traj.n_frames // 2
+    broken[[tilt, lst, rot], f] = broken[tilt, f] + np.pi, np.pi - broken[lst, f], broken[rot, f] + np.pi
+    assert _largest_jump_deg(broken, rows)[0] > MAX_JUMP_DEG_100HZ

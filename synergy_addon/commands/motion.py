@@ -11,19 +11,20 @@ file's folder):
   fitted marker offsets).
 
 Each file is written beside its destination and moved into place at the end,
-so a failure leaves the previous outputs as they were.
+so a failure leaves the previous outputs as they were; a file of the same name
+that this tool did not write (the input itself, with the default ``--out``)
+is refused, never replaced (:func:`synergy_addon.outputs.add_to_folder`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import tempfile
 from pathlib import Path
 
 from ..errors import InputError
+from ..outputs import add_to_folder, reserve
 
 NAME = "motion"
 HELP = "Motion capture (BVH, C3D, TRC, MOT) to the model's joint angles (.mot and CSV), with calibrated IK."
@@ -50,7 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-gap", type=float, default=0.1, help="longest marker gap filled, s (default 0.1)"
     )
     parser.add_argument(
-        "--allow-missing", action="store_true", help="drop template markers absent from the file"
+        "--allow-missing",
+        action="store_true",
+        help="go on without template markers absent from the file and with muscle-driven DoF that no "
+        "marker or bone observes (they are left at 0, with a warning)",
     )
     parser.add_argument(
         "--offset-stiffness",
@@ -70,18 +74,20 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else path.parent
     progress = TerminalProgress()
     try:
-        files, summary = convert(
-            path,
-            markers=args.markers,
-            static=args.static,
-            lab_frame=args.lab_frame,
-            height_m=args.height,
-            max_gap_s=args.max_gap,
-            allow_missing=args.allow_missing,
-            offset_stiffness=args.offset_stiffness,
-            progress=progress,
-        )
-        written = _move_into_place(files, out)
+        # the folder is checked and locked before the work: the outputs are about twice the input
+        with reserve(out, need_bytes=2 * path.stat().st_size + 1024**2):
+            files, summary = convert(
+                path,
+                markers=args.markers,
+                static=args.static,
+                lab_frame=args.lab_frame,
+                height_m=args.height,
+                max_gap_s=args.max_gap,
+                allow_missing=args.allow_missing,
+                offset_stiffness=args.offset_stiffness,
+                progress=progress,
+            )
+            written = add_to_folder(out, files)
     finally:
         progress.close()
     print(summary)
@@ -154,24 +160,9 @@ def _marker_outputs(report) -> dict[str, bytes]:
         "unsolved_frames": {k: len(v) for k, v in res.unsolved.items()},
         "undriven_dofs": res.undriven,
         "notes": res.notes,
+        "fit_summary": report.fit_summary.as_dict() if report.fit_summary is not None else None,
     }
     return {
         "_residuals.csv": ("\n".join(lines) + "\n").encode("utf-8"),
         "_calibration.json": (json.dumps(calib, indent=2) + "\n").encode("utf-8"),
     }
-
-
-def _move_into_place(files: dict[str, bytes], out: Path) -> list[Path]:
-    """Write every output in a temporary folder beside ``out``, then move them in together."""
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".motion-", dir=out))
-    try:
-        for name, payload in files.items():
-            (tmp / name).write_bytes(payload)
-        written = []
-        for name in files:
-            os.replace(tmp / name, out / name)
-            written.append(out / name)
-        return written
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)

@@ -32,20 +32,14 @@ reads as arms abducted by the rest angle.
 
 from __future__ import annotations
 
-import os
-import re
 import warnings
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from ..character.skeleton import Skeleton, build_skeleton
 from ..errors import InputError, SynergyWarning
-from ..io.bvh import BVHFile, guess_bone_mapping, matrix_to_euler
-from ..progress import CancelToken, ProgressCallback, no_progress
-from ..recording import JointTrajectory, MarkerRecording
-from .markers import MarkerSet, available_marker_sets, load_marker_set
+from ..io.bvh import BVHFile, matrix_to_euler
+from ..recording import JointTrajectory
 
 # Joint groups: (child model segment whose BVH bone is read, parent model segment, DoF-carrying
 # model segments, Cardan order of the skeleton axes, the DoF position of each angle in it).
@@ -151,7 +145,8 @@ def bvh_to_trajectory(
 
     Args:
         bvh: the file, from :func:`synergy_addon.io.bvh.read_bvh`.
-        mapping: model segment -> bone name (default :func:`guess_bone_mapping`).
+        mapping: model segment -> bone name (default :func:`synergy_addon.mocap.bones.map_bones`,
+            from the hierarchy; its length unit is then set on ``bvh`` too).
         skeleton: the model skeleton (default :func:`build_skeleton`).
 
     Returns a :class:`JointTrajectory` with one row per skeleton DoF; DoF
@@ -159,7 +154,10 @@ def bvh_to_trajectory(
     """
     skeleton = skeleton or build_skeleton()
     if mapping is None:
-        mapping = guess_bone_mapping(bvh)
+        from .bones import bvh_hierarchy, map_bones
+
+        found = map_bones(bvh_hierarchy(bvh))
+        mapping, bvh.length_unit_m = found.mapping, found.unit_m
     else:
         for seg, bone in mapping.items():
             bvh.index(bone)
@@ -202,6 +200,17 @@ def bvh_to_trajectory(
     )
 
 
+def mapped_dofs(mapping: dict[str, str], skeleton: Skeleton) -> set[str]:
+    """The skeleton DoF that :func:`bvh_to_trajectory` measures with ``mapping`` (segment -> bone)."""
+    done = set(skeleton.segment("pelvis").dofs) if "pelvis" in mapping else set()
+    for child, parent, carriers, _, _ in JOINT_GROUPS:
+        for side in ("r", "l") if "{s}" in child else ("",):
+            if child.format(s=side) in mapping and parent.format(s=side) in mapping:
+                for seg in carriers:
+                    done.update(skeleton.segment(seg.format(s=side)).dofs)
+    return done
+
+
 def _assign(values, skeleton, segs, order, slots, rel, done) -> None:
     """Split relative rotations ``rel`` (n_frames, 3, 3) into the rotational DoF of ``segs``."""
     dofs = [skeleton.dof(d) for s in segs for d in skeleton.segment(s).dofs]
@@ -220,210 +229,22 @@ def _assign(values, skeleton, segs, order, slots, rel, done) -> None:
         done.add(dof.name)
 
 
-@dataclass
-class MotionReport:
-    """What :func:`read_motion_any` did, besides the trajectory.
+# the readers moved to .reader; these names stay importable from here
+from .reader import (  # noqa: E402
+    MotionReport,
+    coordinates_onto_model,
+    guess_marker_set,
+    load_bone_mapping,
+    read_motion_any,
+)
 
-    Attributes:
-        kind: ``"bvh"``, ``"markers"`` or ``"coordinates"`` (.mot/.sto/.csv of joint angles).
-        summary: one paragraph for a terminal (the marker residual table included).
-        ik, calibration: the marker fit (:class:`synergy_addon.mocap.ik.IKResult`,
-            :class:`synergy_addon.mocap.ik.Calibration`); None for other inputs.
-        marker_set: the template used (marker input); lab_frame: the lab frame used.
-        notes: sentences on what was guessed, dropped, filled or left unsolved.
-    """
-
-    kind: str
-    summary: str
-    ik: object | None = None
-    calibration: object | None = None
-    marker_set: object | None = None
-    lab_frame: str | None = None
-    notes: list[str] = field(default_factory=list)
-
-
-def read_motion_any(
-    path: str | os.PathLike,
-    *,
-    marker_set: str | os.PathLike | MarkerSet | None = None,
-    static: str | os.PathLike | slice | MarkerRecording | None = None,
-    skeleton: Skeleton | None = None,
-    mapping: dict[str, str] | str | os.PathLike | None = None,
-    lab_frame: str | None = None,
-    max_gap_s: float = 0.1,
-    allow_missing: bool = False,
-    offset_stiffness: float = 0.1,
-    progress: ProgressCallback = no_progress,
-    cancel: CancelToken | None = None,
-) -> tuple[JointTrajectory, MotionReport]:
-    """The model's joint coordinates (rad / m, one row per skeleton DoF) from any motion file.
-
-    * ``.bvh``: :func:`read_bvh` then :func:`bvh_to_trajectory` with ``mapping``
-      (model segment -> bone, a dict or a TOML/JSON file; default guessed from names);
-    * ``.c3d``, ``.trc``, Vicon Nexus ``.csv``: the calibrated marker fit
-      :func:`synergy_addon.mocap.ik.fit_markers`, honouring the template's ``lab_frame``
-      and ``[model]`` table. ``marker_set``: a template name, file or
-      :class:`MarkerSet` (default: the shipped template sharing most labels).
-      ``static``: a static trial (path or :class:`MarkerRecording`), a frame range
-      of the trial (``slice`` or ``"START:STOP"``), or None (frames spread over
-      the trial). ``lab_frame`` overrides the template's (default ``y_up`` for TRC);
-      ``max_gap_s``, ``allow_missing``, ``offset_stiffness`` as in ``fit_markers``.
-    * ``.mot``, ``.sto``: :func:`synergy_addon.io.read_motion`; a plain ``.csv`` of
-      coordinates (a ``time`` column, radians / metres, as the ``motion`` command
-      writes): columns named after model DoF are kept, the others dropped and
-      reported, missing DoF are 0.
-
-    Returns the trajectory and a :class:`MotionReport`.
-    Raises :class:`InputError` for unreadable files or unknown extensions.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file; check the path", path=path)
-    skeleton = skeleton or build_skeleton()
-    ext = path.suffix.lower()
-    if ext == ".bvh":
-        from ..io.bvh import read_bvh
-
-        bvh = read_bvh(path)
-        progress(0.5, "reading BVH")
-        bones = load_bone_mapping(mapping) if isinstance(mapping, (str, os.PathLike)) else mapping
-        traj = bvh_to_trajectory(bvh, bones, skeleton)
-        progress(1.0, "reading BVH")
-        text = f"{path.name}: {bvh.n_frames} frames at {bvh.rate_hz:.1f} Hz, {len(bvh.joints)} bones"
-        return traj, MotionReport("bvh", text, notes=list(traj.notes))
-    if ext in (".mot", ".sto") or (ext == ".csv" and not _is_marker_csv(path)):
-        if ext == ".csv":
-            from ..io.plain_csv import read_plain_csv
-
-            rec = read_plain_csv(path)
-            raw = JointTrajectory(
-                rec.channels, rec.rate_hz, rec.data, rec.start_time_s, str(path), list(rec.notes)
-            )
-        else:
-            from ..io import read_motion
-
-            raw = read_motion(path)
-        traj = coordinates_onto_model(raw, skeleton)
-        progress(1.0, "reading coordinates")
-        text = f"{path.name}: {traj.n_frames} frames at {traj.rate_hz:.1f} Hz"
-        return traj, MotionReport("coordinates", text, notes=list(traj.notes))
-    if ext not in (".c3d", ".trc", ".csv"):
-        raise InputError("motion files are .bvh, .c3d, .trc, .csv, .mot or .sto", path=path)
-    from ..io import read_markers
-    from .ik import fit_markers
-
-    rec = read_markers(path)
-    if isinstance(marker_set, MarkerSet):
-        ms = marker_set
-    elif marker_set is not None:
-        ms = load_marker_set(marker_set)
-    else:
-        ms = guess_marker_set(rec)
-    lab = lab_frame or ms.lab_frame or ("y_up" if ext == ".trc" else "z_up")
-    static_rec, frames = None, None
-    if isinstance(static, slice):
-        frames = static
-    elif isinstance(static, MarkerRecording):
-        static_rec = static
-    elif static is not None:
-        m = re.fullmatch(r"\s*(\d*)\s*:\s*(\d*)\s*", str(static))
-        if m:
-            frames = slice(int(m.group(1) or 0), int(m.group(2)) if m.group(2) else rec.n_frames)
-        else:
-            static_rec = read_markers(static)
-    if frames is not None:
-        start = frames.start or 0
-        stop = rec.n_frames if frames.stop is None else frames.stop
-        if not 0 <= start < stop <= rec.n_frames:
-            raise InputError(
-                f"static frame range {frames.start}:{frames.stop} is outside the {rec.n_frames} frames "
-                "of the trial; give START:STOP within it",
-                path=path,
-            )
-    res, cal = fit_markers(
-        rec,
-        ms,
-        skeleton,
-        lab_frame=lab,
-        static=static_rec,
-        static_frames=frames,
-        max_gap_s=max_gap_s,
-        allow_missing=allow_missing,
-        offset_stiffness=offset_stiffness,
-        progress=progress,
-        cancel=cancel,
-    )
-    weighted = [r for r, md in zip(res.residuals, res.marker_set.markers) if md.weight > 0]
-    rms = float(np.sqrt(np.nanmean([r.rms_mm**2 for r in weighted]))) if weighted else float("nan")
-    text = (
-        f"{path.name}: {rec.n_frames} frames at {rec.rate_hz:.1f} Hz, {len(res.residuals)} markers of set "
-        f"'{ms.name}'; calibration RMS {cal.rms_mm:.1f} mm; IK residual RMS {rms:.1f} mm over the fitted markers\n"
-        + res.residual_table()
-    )
-    report = MotionReport("markers", text, res, cal, ms, lab, list(res.notes))
-    return res.trajectory, report
-
-
-def _is_marker_csv(path: Path) -> bool:
-    from ..io import _sniff
-
-    return _sniff(path) == "nexus"
-
-
-def load_bone_mapping(spec: str | os.PathLike) -> dict[str, str]:
-    """A BVH bone mapping (model segment -> bone name) from a TOML or JSON file (``[bones]`` table or top level)."""
-    import json
-    import tomllib
-
-    p = Path(spec)
-    if not p.is_file():
-        raise InputError("a BVH bone mapping is a TOML or JSON file of model segment -> bone name", path=p)
-    try:
-        data = json.loads(p.read_text()) if p.suffix.lower() == ".json" else tomllib.loads(p.read_text())
-    except (ValueError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"cannot parse the bone mapping: {exc}", path=p) from None
-    data = data.get("bones", data) if isinstance(data, dict) else data
-    if not isinstance(data, dict) or not all(
-        isinstance(k, str) and isinstance(v, str) for k, v in data.items()
-    ):
-        raise InputError("the bone mapping must map segment names to bone names (strings)", path=p)
-    return dict(data)
-
-
-def coordinates_onto_model(traj: JointTrajectory, skeleton: Skeleton) -> JointTrajectory:
-    """Keep the columns named after model DoF (the others are dropped and reported); missing DoF are 0."""
-    known = [n for n in traj.names if n in skeleton.dof_names]
-    if not known:
-        raise InputError(
-            "no column is named after a model DoF (e.g. "
-            + ", ".join(skeleton.dof_names[:5])
-            + "); rename the columns or solve from markers",
-            path=traj.source or None,
-        )
-    values = np.zeros((skeleton.n_dofs, traj.n_frames))
-    for n in known:
-        values[skeleton.dof_index(n)] = traj.values[traj.names.index(n)]
-    notes = list(traj.notes)
-    dropped = [n for n in traj.names if n not in skeleton.dof_names]
-    if dropped:
-        notes.append(f"columns not in the model dropped: {', '.join(dropped)}")
-        warnings.warn(f"{traj.source}: {notes[-1]}", SynergyWarning, stacklevel=2)
-    return JointTrajectory(skeleton.dof_names, traj.rate_hz, values, traj.start_time_s, traj.source, notes)
-
-
-def guess_marker_set(recording: MarkerRecording) -> MarkerSet:
-    """The shipped template sharing most labels with ``recording`` (at least half of its markers)."""
-    stripped = {lab.split(":")[-1] for lab in recording.labels}
-    best, best_score = None, 0.0
-    for name in available_marker_sets():
-        ms = load_marker_set(name)
-        score = len(stripped & {m.name for m in ms.markers}) / len(ms.markers)
-        if score > best_score:
-            best, best_score = ms, score
-    if best is None or best_score < 0.5:
-        raise InputError(
-            "no shipped marker set matches this file's labels; give one with --markers (a TOML file of "
-            "marker -> segment and offset, see docs/motion.md)",
-            path=recording.source or None,
-        )
-    return best
+__all__ = [
+    "JOINT_GROUPS",
+    "MotionReport",
+    "body_axes",
+    "bvh_to_trajectory",
+    "coordinates_onto_model",
+    "guess_marker_set",
+    "load_bone_mapping",
+    "read_motion_any",
+]

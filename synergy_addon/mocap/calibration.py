@@ -1,0 +1,489 @@
+"""Marker-based calibration of segment scales and marker offsets (paper, Appendix A and its ref. [43]).
+
+The paper estimated the joint coordinates from Vicon markers "with an inverse
+kinematics method allowing the segment lengths and marker positions to be
+calibrated" (Muller et al., ISBS 2015). :func:`calibrate` alternates two steps
+on a static trial or a frame range: (1) inverse kinematics of the calibration
+frames with the current model; (2) with the segment rotations of (1) held,
+every marker position is *linear* in the segment scale factors, the local
+marker offsets and the root translation, so one regularised linear
+least-squares problem gives all of them (offsets pulled towards the template,
+scales towards 1); a joint Levenberg-Marquardt on poses, scales and offsets
+together then finishes the fit, which the alternation alone approaches slowly.
+Its calibration frames are seeded with the continuous IK of the whole range,
+so wrong postures are not absorbed by wrong scales and offsets.
+:func:`fit_markers` is calibration then IK, as the command line runs it.
+
+Units: metres and radians; residuals in mm.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..character.skeleton import MUSCLE_DOFS, Skeleton, build_skeleton
+from ..errors import InputError, SolverError, SynergyWarning
+from ..progress import CancelToken, ProgressCallback, no_progress, subrange
+from ..recording import JointTrajectory, MarkerRecording
+from .diagnostics import check_observed, summarise_fit
+from .kinematics import (
+    KinematicModel,
+    MarkerProblem,
+    driven_dofs,
+    gauss_newton,
+    matched_positions,
+    model_from_skeleton,
+    root_pose_guess,
+)
+from .markers import MarkerSet, observed_dofs
+
+if TYPE_CHECKING:
+    from .ik import IKResult
+
+
+def _calibration_frames(present: np.ndarray, n_frames: int) -> np.ndarray:
+    """Up to ``n_frames`` frames, evenly spread, among those with the most markers present."""
+    counts = present.sum(1)
+    good = np.flatnonzero(counts == counts.max())
+    return np.unique(good[np.linspace(0, len(good) - 1, min(n_frames, len(good))).round().astype(int)])
+
+
+def _seed_poses(qs, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel):
+    """Start the calibration postures from the continuous IK of the range; returns which were seeded.
+
+    Calibration frames far apart in a moving trial cannot warm-start one another: one fast
+    movement or a near-singular shoulder sends the posture into another minimum, which the
+    scales and offsets then absorb. The continuous, warm-started IK with the template does not.
+    """
+    from .ik import solve_ik
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        seed_ik = solve_ik(
+            markers,
+            used_set,
+            model.copy(),
+            lab_frame=lab_frame,
+            frames=frames,
+            allow_missing=allow_missing,
+            progress=subrange(progress, 0.0, 0.5),
+            cancel=cancel,
+        )
+    seed_q = seed_ik.trajectory.values[:, pick].T
+    seeded = np.all(np.isfinite(seed_q), axis=1)
+    qs[seeded] = seed_q[seeded]
+    return seeded
+
+
+def _solve_poses(problem, qs, pos_c, present, free, seeded, known_pose: bool, first: bool) -> None:
+    """One IK round over the calibration frames with the current model (``qs`` updated in place).
+
+    With a ``known_pose`` only the root moves; otherwise every driven DoF, each frame
+    warm-started from the previous one unless it was seeded.
+    """
+    model = problem.model
+    root_free = np.flatnonzero(model.dof_body == 0)
+    q = qs[0].copy()
+    for k in range(len(qs)):
+        pres = present[k] & (problem.weights > 0)
+        target = np.where(pres[:, None], pos_c[k], 0.0)
+        w = np.where(pres, np.sqrt(problem.weights), 0.0)
+        measured = np.where(pres[:, None], pos_c[k], np.nan)
+        if known_pose:
+            qk = root_pose_guess(problem, measured, qs[k].copy()) if first else qs[k].copy()
+            q = gauss_newton(problem, target[None], w[None], qk[None], root_free, 100, 1e-8, 1e-2, 1e-8)[0][0]
+        else:
+            if first and k == 0 and not seeded[k]:
+                q = root_pose_guess(problem, measured, q)
+            start = q if first and not seeded[k] else qs[k]
+            iters = 200 if first and k == 0 else 40
+            q = gauss_newton(problem, target[None], w[None], start[None], free, iters, 1e-7, 1e-2, 1e-8)[0][0]
+        qs[k] = q
+
+
+@dataclass
+class Calibration:
+    """Result of :func:`calibrate`: the scaled model, the fitted marker set and the fit quality (mm)."""
+
+    model: KinematicModel
+    marker_set: MarkerSet
+    rms_mm: float
+    scales: dict[str, float]
+    poses: np.ndarray
+
+
+def calibrate(
+    markers: MarkerRecording,
+    marker_set: MarkerSet,
+    model: KinematicModel | Skeleton | None = None,
+    *,
+    lab_frame: str = "z_up",
+    frames: slice | None = None,
+    n_frames: int = 20,
+    pose: np.ndarray | None = None,
+    iterations: int = 3,
+    refine_iterations: int = 15,
+    offset_stiffness: float = 0.1,
+    scale_stiffness: float = 1e-4,
+    scale_bounds: tuple[float, float] = (0.7, 1.4),
+    allow_missing: bool = False,
+    progress: ProgressCallback = no_progress,
+    cancel: CancelToken | None = None,
+) -> Calibration:
+    """Fit segment scale factors and marker offsets on a static trial or a frame range.
+
+    Args:
+        markers: the static trial (or the motion trial with ``frames``), m.
+        marker_set: template; its offsets are the starting values and the prior.
+        model: model or skeleton to scale (not modified; a scaled copy is returned).
+        frames: frame range used (default all); ``n_frames`` frames of it with the
+            most markers present are taken, evenly spread (movement at every joint
+            places joint centres and offsets better than a static pose).
+        pose: if given, the subject holds this known posture (model DoF order,
+            rad / m, root DoF excepted) in the calibration frames, as in
+            OpenSim's marker placement; otherwise the posture is solved.
+        iterations: alternations of IK and the linear offset / scale fit (the start).
+        refine_iterations: then iterations of the joint fit of poses, scales and offsets.
+        offset_stiffness: weight of the pull of each offset to the template,
+            relative to a marker residual (1: a 1 cm offset change costs as much
+            as a 1 cm residual).
+        scale_stiffness: weight of the pull of the scale factors towards 1 (m).
+        scale_bounds: allowed range of each scale factor.
+
+    Returns a :class:`Calibration` (scaled model, fitted marker set, residual RMS in mm).
+    """
+    if not isinstance(model, KinematicModel):
+        model = model_from_skeleton(model)
+    model = model.copy()
+    model.prepare()
+    used_set, pos = matched_positions(markers, marker_set, lab_frame, frames, allow_missing)
+    present = np.all(np.isfinite(pos), axis=2)
+    if pos.shape[0] == 0:
+        raise InputError("the calibration range has no frames", path=markers.source or None)
+    pick = _calibration_frames(present, n_frames)
+    pos_c = pos[pick]
+    template = used_set.offsets().copy()
+    problem = MarkerProblem(model, used_set)
+    free = np.flatnonzero(driven_dofs(problem))
+    qs = np.zeros((len(pick), model.n_dofs))
+    seeded = np.zeros(len(pick), dtype=bool)
+    if pose is not None:
+        qs[:] = np.asarray(pose, dtype=float)
+    else:
+        seeded = _seed_poses(
+            qs, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel
+        )
+        progress = subrange(progress, 0.5, 1.0)
+    stiffness = (offset_stiffness, scale_stiffness, scale_bounds)
+    data = (qs, pos_c, present[pick], template)
+    offsets, rms = _alternate(
+        problem, data, free, seeded, pose is not None, stiffness, iterations, progress, cancel
+    )
+    if refine_iterations > 0:
+        # alternation converges slowly (the poses absorb length errors): finish with a joint
+        # Levenberg-Marquardt on poses, scales and offset corrections together
+        moving = free if pose is None else np.flatnonzero(model.dof_body == 0)
+        offsets, rms = _joint_refine(
+            model, problem, qs, pos_c, present[pick], template, offsets, stiffness, moving, refine_iterations
+        )
+    progress(1.0, "calibration")
+    offsets = _reported_offsets(model, problem, qs, pos_c, present[pick], offsets)
+    problem.offsets = offsets
+    model.prepare()
+    scale_map = {b: float(s) for b, s in zip(model.bodies, model.scales)}
+    return Calibration(model, used_set.with_offsets(offsets), float(rms), scale_map, qs)
+
+
+def _alternate(problem, data, free, seeded, known_pose, stiffness, iterations, progress, cancel):
+    """Rounds of IK of the calibration frames then the linear fit of scales and offsets.
+
+    ``data``: (poses, positions, presence, template offsets); the poses are updated in
+    place and ``model.scales`` set. Returns the offsets and the RMS (mm).
+    """
+    model = problem.model
+    qs, pos, present, template = data
+    root_slide = np.flatnonzero((model.dof_body == 0) & ~model.dof_is_rotation)
+    offsets, rms = template.copy(), np.nan
+    for it in range(iterations):
+        if cancel is not None:
+            cancel.check()
+        problem.offsets = offsets
+        model.prepare()
+        _solve_poses(problem, qs, pos, present, free, seeded, known_pose, first=it == 0)
+        offsets, model.scales, rms = _fit_offsets_and_scales(
+            model, problem, qs, pos, present, template, *stiffness, root_slide
+        )
+        progress((it + 1) / (iterations + 1), "calibration")
+    return offsets, rms
+
+
+def _reported_offsets(model, problem, qs, pos, present, offsets) -> np.ndarray:
+    """``offsets`` with each marker of weight 0 (reported, not fitted) at its mean place in its segment."""
+    offsets = offsets.copy()
+    rot, origin, *_ = model.forward(qs)
+    for m in np.flatnonzero(problem.weights <= 0):
+        b = int(problem.body[m])
+        ok = present[:, m]
+        if ok.any():
+            offsets[m] = np.einsum("fji,fj->fi", rot[ok, b], pos[ok, m] - origin[ok, b]).mean(axis=0)
+    return offsets
+
+
+def _fit_offsets_and_scales(model, problem, qs, pos, present, template, k_off, k_scale, bounds, root_slide):
+    """Linear least squares for scales, marker offsets and root positions, the rotations held.
+
+    With the segment rotations of the calibration poses fixed, a marker is at
+    ``p_root + sum_k R_parent(k) s_parent(k) o_k + R_b (s_b d0_m + delta_m)``: linear in
+    the scale factors ``s``, the offset corrections ``delta`` (pulled to 0 with weight
+    ``k_off``) and the root position of each frame. Scales are pulled to 1 (``k_scale``)
+    and bounded. Returns the fitted offsets ``s_b d0_m + delta_m``, the scales and the RMS (mm).
+    """
+    n_b = len(model.bodies)
+    n_m = len(problem.body)
+    n_f = qs.shape[0]
+    n_u = n_b + 3 * n_m + 3 * n_f
+    rows, rhs = [], []
+    base_offsets = model.offsets
+    rot_all, pos_all, *_ = model.forward(qs)
+    for f in range(n_f):
+        rot = rot_all[f]
+        for m in range(n_m):
+            if not present[f, m] or problem.weights[m] <= 0:
+                continue
+            w = np.sqrt(problem.weights[m])
+            a = np.zeros((3, n_u))
+            b = int(problem.body[m])
+            for k in model.ancestors(b)[:-1]:  # every non-root body on the way adds its scaled offset
+                p = int(model.parents[k])
+                a[:, p] += rot[p] @ base_offsets[k]
+            a[:, b] += rot[b] @ template[m]
+            a[:, n_b + 3 * m : n_b + 3 * m + 3] = rot[b]
+            a[:, n_b + 3 * n_m + 3 * f : n_b + 3 * n_m + 3 * f + 3] = np.eye(3)
+            rows.append(w * a)
+            rhs.append(w * pos[f, m])
+    prior_rows, prior_rhs = [], []
+    off_w = np.sqrt(k_off)
+    for m in range(n_m):
+        a = np.zeros((3, n_u))
+        a[:, n_b + 3 * m : n_b + 3 * m + 3] = off_w * np.eye(3)
+        prior_rows.append(a)
+        prior_rhs.append(np.zeros(3))
+    for b in range(n_b):
+        a = np.zeros((1, n_u))
+        a[0, b] = np.sqrt(k_scale)
+        prior_rows.append(a)
+        prior_rhs.append(np.array([a[0, b]]))
+    a_mat = np.vstack(rows + prior_rows)
+    b_vec = np.concatenate([np.ravel(r) for r in rhs] + [np.ravel(r) for r in prior_rhs])
+    from scipy.optimize import lsq_linear
+
+    lb = np.full(n_u, -np.inf)
+    ub = np.full(n_u, np.inf)
+    lb[:n_b], ub[:n_b] = bounds
+    sol = lsq_linear(a_mat, b_vec, bounds=(lb, ub), method="bvls" if n_u < 400 else "trf")
+    if not np.all(np.isfinite(sol.x)):
+        raise SolverError("the calibration least-squares problem failed; check the static trial's markers")
+    x = sol.x
+    scales = x[:n_b]
+    delta = x[n_b : n_b + 3 * n_m].reshape(n_m, 3)
+    offsets = scales[problem.body][:, None] * template + delta
+    n_rows = sum(len(r) for r in rhs)
+    resid = (a_mat @ x - b_vec)[:n_rows]
+    # rows come in threes (x, y, z of one marker): RMS of the marker distance
+    rms = float(np.sqrt(np.mean(resid**2) * 3) * 1000) if n_rows else float("nan")
+    # store the root positions in the poses so the next IK round starts from them
+    for f in range(n_f):
+        t = x[n_b + 3 * n_m + 3 * f : n_b + 3 * n_m + 3 * f + 3]
+        shift = t - pos_all[f, 0]
+        for k in root_slide:
+            qs[f, k] += model.dof_axes[k] @ shift
+    return offsets, scales, rms
+
+
+def _joint_refine(model, problem, qs, pos, present, template, offsets, stiffness, moving, n_iter):
+    """Levenberg-Marquardt on the calibration poses, segment scales and marker offsets at once.
+
+    Unknowns: the ``moving`` DoF of every calibration frame, one scale per segment and
+    a correction ``delta`` per marker (offset = scale * template + delta). The
+    Jacobian of a marker with respect to the poses is the IK one; with respect to
+    the scales and corrections it is the linear map of :func:`_fit_offsets_and_scales`.
+    ``stiffness``: (offset pull, scale pull, scale bounds).
+    Modifies ``model.scales``, ``qs`` and ``problem.offsets``; returns the offsets and the RMS (mm).
+    """
+    k_off, k_scale, bounds = stiffness
+    n_f, n_m, n_b, n_q = qs.shape[0], len(problem.body), len(model.bodies), moving.size
+    w = np.sqrt(np.where(present, problem.weights[None, :], 0.0))  # (n_f, n_m)
+    seg = problem.body
+    scales = model.scales.copy()
+    delta = offsets - scales[seg][:, None] * template
+    target = np.where(present[..., None], pos, 0.0)
+
+    def evaluate(qs_, scales_, delta_):
+        model.scales = scales_
+        model.prepare()
+        problem.offsets = scales_[seg][:, None] * template + delta_
+        x, rot, _, axis_w, origin_w = problem.markers(qs_)
+        r = (target - x) * w[..., None]
+        cost = float(np.sum(r**2) + k_off * np.sum(delta_**2) + k_scale * np.sum((scales_ - 1) ** 2))
+        return x, rot, axis_w, origin_w, r, cost
+
+    x, rot, axis_w, origin_w, r, cost = evaluate(qs, scales, delta)
+    lam = 1e-3
+    for _ in range(n_iter):
+        jac = _refine_jacobian(model, problem, x, rot, axis_w, origin_w, w, template, moving, k_off, k_scale)
+        res = np.concatenate(
+            [r.reshape(-1), -np.sqrt(k_scale) * (scales - 1), -np.sqrt(k_off) * delta.reshape(-1)]
+        )
+        h, g = jac.T @ jac, jac.T @ res
+        gain = 0.0
+        while lam <= 1e8:
+            hd = h + lam * np.diag(np.diag(h) + 1e-9)
+            try:
+                step = np.linalg.solve(hd, g)
+            except np.linalg.LinAlgError:
+                step = np.linalg.lstsq(hd, g, rcond=None)[0]
+            qs_new = qs.copy()
+            # poses are not clipped to the joint limits here: projected steps stall the joint fit,
+            # and the calibration poses only serve to place joint centres and markers
+            qs_new[:, moving] = qs[:, moving] + step[: n_f * n_q].reshape(n_f, n_q)
+            scales_new = np.clip(scales + step[n_f * n_q : n_f * n_q + n_b], *bounds)
+            delta_new = delta + step[n_f * n_q + n_b :].reshape(n_m, 3)
+            out = evaluate(qs_new, scales_new, delta_new)
+            if out[-1] <= cost:
+                qs[:], scales, delta = qs_new, scales_new, delta_new
+                x, rot, axis_w, origin_w, r, cost_new = out
+                gain, cost = cost - cost_new, cost_new
+                lam = max(lam * 0.3, 1e-9)
+                break
+            lam *= 10.0
+        if gain <= 1e-9 * cost + 1e-16:
+            break
+    evaluate(qs, scales, delta)
+    d2 = np.sum((target - x) ** 2, axis=2)[w > 0]
+    return problem.offsets.copy(), float(np.sqrt(d2.mean()) * 1000) if d2.size else float("nan")
+
+
+def _refine_jacobian(model, problem, x, rot, axis_w, origin_w, w, template, moving, k_off, k_scale):
+    """The weighted Jacobian of :func:`_joint_refine`: poses, scales, offset corrections, then priors."""
+    n_f, n_m, n_b, n_q = x.shape[0], len(problem.body), len(model.bodies), moving.size
+    seg = problem.body
+    jq = problem.jacobian(x, axis_w, origin_w)[..., moving] * w[..., None, None]  # (n_f, n_m, 3, n_q)
+    # d x_m / d s_p: the rotated unscaled offset of p's child on m's chain, and the template offset
+    js = np.zeros((n_f, n_m, n_b, 3))
+    for m in range(n_m):
+        for k in model.ancestors(int(seg[m]))[:-1]:
+            p = int(model.parents[k])
+            js[:, m, p] += rot[:, p] @ model.offsets[k]
+    js[:, np.arange(n_m), seg] += np.einsum("fmij,mj->fmi", rot[:, seg], template)
+    js = np.swapaxes(js, 2, 3) * w[..., None, None]  # (n_f, n_m, 3, n_b)
+    jd = rot[:, seg] * w[..., None, None]  # (n_f, n_m, 3, 3)
+    jac = np.zeros((n_f * n_m * 3 + n_b + 3 * n_m, n_f * n_q + n_b + 3 * n_m))
+    for f in range(n_f):
+        rows = slice(f * n_m * 3, (f + 1) * n_m * 3)
+        jac[rows, f * n_q : (f + 1) * n_q] = jq[f].reshape(-1, n_q)
+        jac[rows, n_f * n_q : n_f * n_q + n_b] = js[f].reshape(-1, n_b)
+        block = np.zeros((n_m, 3, n_m, 3))
+        block[np.arange(n_m), :, np.arange(n_m), :] = jd[f]
+        jac[rows, n_f * n_q + n_b :] = block.reshape(n_m * 3, n_m * 3)
+    base = n_f * n_m * 3
+    jac[base : base + n_b, n_f * n_q : n_f * n_q + n_b] = np.sqrt(k_scale) * np.eye(n_b)
+    jac[base + n_b :, n_f * n_q + n_b :] = np.sqrt(k_off) * np.eye(3 * n_m)
+    return jac
+
+
+def _check_observed(markers, marker_set, skeleton, model, required, allow_missing):
+    """The matched set and the required DoF its markers leave unobserved (raises unless allowed)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)  # calibrate() matches again and warns
+        used, _ = marker_set.match(markers, allow_missing=allow_missing)
+    observed = observed_dofs([m.segment for m in used.markers if m.weight > 0], skeleton, model.dof_names)
+    unobserved = check_observed(
+        observed,
+        model.dof_names,
+        required=required,
+        allow_missing=allow_missing,
+        path=markers.source or None,
+        what=f"no marker of set '{marker_set.name}' found in the file observes",
+    )
+    return used, unobserved
+
+
+def fit_markers(
+    markers: MarkerRecording,
+    marker_set: MarkerSet,
+    skeleton: Skeleton | None = None,
+    *,
+    lab_frame: str | None = None,
+    static: MarkerRecording | None = None,
+    static_frames: slice | None = None,
+    max_gap_s: float = 0.1,
+    allow_missing: bool = False,
+    offset_stiffness: float = 0.1,
+    required_dofs: tuple[str, ...] = MUSCLE_DOFS,
+    progress: ProgressCallback = no_progress,
+    cancel: CancelToken | None = None,
+) -> tuple[IKResult, Calibration]:
+    """Calibrate then solve, as the command line does; the trajectory has every skeleton DoF.
+
+    Honours the marker set's ``lab_frame`` and ``[model]`` table (sub-chain
+    ``root``/``dofs``, ``calibration_pose = "neutral"``). Calibration uses
+    ``static`` (a static trial) or ``static_frames`` of ``markers`` (default:
+    frames spread over the whole trial; the first frame for a neutral pose).
+    DoF outside a sub-chain are 0 in the returned trajectory. ``offset_stiffness``:
+    the pull of the marker offsets to the template (see :func:`calibrate`).
+    ``required_dofs`` (default the muscle-driven ones) must be observed by a
+    marker: else :class:`InputError`, or with ``allow_missing`` a warning. The
+    fit's diagnostics are in ``IKResult.summary`` (:class:`FitSummary`).
+    """
+
+    skeleton = skeleton or build_skeleton()
+    lab = lab_frame or marker_set.lab_frame or "z_up"
+    model = model_from_skeleton(
+        skeleton, root=marker_set.model.get("root"), dofs=marker_set.model.get("dofs")
+    )
+    used, unobserved = _check_observed(markers, marker_set, skeleton, model, required_dofs, allow_missing)
+    pose = np.zeros(model.n_dofs) if marker_set.model.get("calibration_pose") == "neutral" else None
+    static_rec = static if static is not None else markers
+    frames = static_frames
+    if pose is not None and frames is None and static is None:
+        frames = slice(0, 1)  # the known posture holds at the start of the trial
+    cal = calibrate(
+        static_rec,
+        marker_set,
+        model,
+        lab_frame=lab,
+        frames=frames,
+        pose=pose,
+        allow_missing=allow_missing,
+        offset_stiffness=offset_stiffness,
+        progress=subrange(progress, 0.0, 0.3),
+        cancel=cancel,
+    )
+    from .ik import solve_ik
+
+    res = solve_ik(
+        markers,
+        cal.marker_set,
+        cal.model,
+        lab_frame=lab,
+        max_gap_s=max_gap_s,
+        allow_missing=allow_missing,
+        progress=subrange(progress, 0.3, 1.0),
+        cancel=cancel,
+    )
+    traj = res.trajectory
+    if traj.names != skeleton.dof_names:
+        values = np.zeros((skeleton.n_dofs, traj.n_frames))
+        for k, n in enumerate(traj.names):
+            if n in skeleton.dof_names:
+                values[skeleton.dof_index(n)] = traj.values[k]
+        res.trajectory = JointTrajectory(
+            skeleton.dof_names, traj.rate_hz, values, traj.start_time_s, traj.source, list(traj.notes)
+        )
+    res.notes = list(dict.fromkeys(used.notes + res.notes))
+    res.summary = summarise_fit(res, cal, source=markers.source, unobserved=unobserved)
+    return res, cal
