@@ -319,7 +319,7 @@ def plug_in_gait_markers(skeleton) -> list[tuple[str, str, np.ndarray]]:
     """Plug-in Gait full-body markers as (label, segment, offset in the segment frame, m).
 
     The offsets are those of the project's template
-    ``samples/markersets/plug_in_gait_full_body.toml`` (made for 1.86 m),
+    ``synergy_addon/mocap/markersets/plug_in_gait_full_body.toml`` (made for 1.86 m),
     scaled to the subject's height.
     """
     from synergy_addon.mocap.markers import load_marker_set
@@ -457,19 +457,8 @@ def _write_table(path, header: list[str], rows: np.ndarray, fmt: str) -> None:
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
-    """Generate the whole sample into ``out_dir``; returns a summary (also in ground_truth.json)."""
-    from synergy_addon.character.skeleton import build_skeleton
-    from synergy_addon.io import write_c3d
-    from synergy_addon.io.bvh import write_bvh
-    from synergy_addon.io.opensim import write_mot
-    from synergy_addon.recording import Event, JointTrajectory, MarkerRecording, Recording
-    from synergy_addon.testing.synthetic import raw_emg_from_envelopes
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    throws = protocol(seed)
-    skeleton = build_skeleton(HEIGHT_M, MASS_KG)
+def _coordinates(throws: list[Throw], skeleton, seed: int) -> tuple[np.ndarray, dict]:
+    """All model coordinates at the mocap rate (rad / m): designed ones, then the simulated arm."""
     n_frames = int(round(duration_s(throws) * MOCAP_RATE_HZ))
     step = int(round(EMG_RATE_HZ / MOCAP_RATE_HZ))
     q = np.zeros((skeleton.n_dofs, n_frames))
@@ -483,16 +472,15 @@ def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
         values = sim["q"][k, ::step]
         q[skeleton.dof_index(name), : values.size] = values
         q[skeleton.dof_index(name), values.size :] = values[-1]
-    markers = plug_in_gait_markers(skeleton)
-    positions = marker_positions(skeleton, q, markers)
-    labels = [m[0] for m in markers]
-    releases = release_times(
-        throws, positions[:, labels.index("RFIN")], positions[:, labels.index("RSHO")], MOCAP_RATE_HZ
-    )
+    return q, sim
 
-    # Raw EMG: each muscle's excitation through the electrode, with its own gain.
-    emg = raw_emg_from_envelopes(
-        sim["excitation"][:, : n_frames * step] * (EMG_PEAK_V / 5e-4)[:, None],  # RMS 5e-4 V at 1
+
+def _raw_emg(excitation: np.ndarray, seed: int, ecg: bool):
+    """The electrodes' raw EMG (volts) of each muscle's excitation, with its own gain."""
+    from synergy_addon.testing.synthetic import raw_emg_from_envelopes
+
+    return raw_emg_from_envelopes(
+        excitation * (EMG_PEAK_V / 5e-4)[:, None],  # RMS 5e-4 V at 1
         EMG_RATE_HZ,
         EMG_RATE_HZ,
         seed=seed + 1,
@@ -502,6 +490,11 @@ def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
         ecg_amplitude_v=6e-5 if ecg else 0.0,
         ecg_gains=[1.0, 0.7, 0.25, 0.2, 0.05, 0.05],
     )
+
+
+def _events(throws: list[Throw], releases: list[float]) -> list:
+    from synergy_addon.recording import Event
+
     events = []
     for th, rel in zip(throws, releases):
         tag = f"throw {th.index + 1:02d} ({th.distance_m:g} m)"
@@ -511,32 +504,15 @@ def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
             Event("Ball Release", round(rel, 3), "Right"),
             Event("Throw End", round(th.stop_s, 3), tag),
         ]
-    write_c3d(
-        out / "throwing.c3d",
-        markers=MarkerRecording([m[0] for m in markers], MOCAP_RATE_HZ, positions),
-        analogs=Recording(list(C3D_LABELS), emg.rate_hz, emg.data),
-        events=events,
-    )
-    _write_emg_csv(out / "throwing_emg.csv", EMG_CHANNELS, emg.data, EMG_RATE_HZ)
-    write_mot(out / "throwing.mot", JointTrajectory(skeleton.dof_names, MOCAP_RATE_HZ, q), in_degrees=True)
-    write_bvh(out / "throwing.bvh", _bvh_from_coordinates(skeleton, q, MOCAP_RATE_HZ), precision=3)
-    _write_table(
-        out / "events.csv",
-        ["label", "time_s", "context"],
-        np.array([[e.label, f"{e.time_s:.3f}", e.context] for e in events], dtype=object),
-        "%s",
-    )
-    C100 = sim["C"][:, : n_frames * step : step]
-    _write_table(
-        out / "ground_truth_coefficients.csv",
-        ["time", "agonist", "antagonist"],
-        np.column_stack([np.arange(n_frames) / MOCAP_RATE_HZ, C100.T]),
-        "%.6g",
-    )
-    peak = sim["excitation"].max(axis=1)
+    return events
+
+
+def _truth(seed: int, throws: list[Throw], releases: list[float], excitation: np.ndarray) -> dict:
+    """The content of ground_truth.json."""
+    peak = excitation.max(axis=1)
     W_norm = W_TRUE / peak[:, None]
     W_norm = W_norm / np.linalg.norm(W_norm, axis=0)
-    truth = {
+    return {
         "generated": True,
         "generator": "samples/make_throwing_sample.py",
         "seed": seed,
@@ -580,6 +556,54 @@ def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
             "ground_truth_coefficients.csv": "reference C(t), 100 Hz",
         },
     }
+
+
+def generate(out_dir, seed: int = SEED, ecg: bool = True) -> dict:
+    """Generate the whole sample into ``out_dir``; returns a summary (also in ground_truth.json)."""
+    from synergy_addon.character.skeleton import build_skeleton
+    from synergy_addon.io import write_c3d
+    from synergy_addon.io.bvh import write_bvh
+    from synergy_addon.io.opensim import write_mot
+    from synergy_addon.recording import JointTrajectory, MarkerRecording, Recording
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    throws = protocol(seed)
+    skeleton = build_skeleton(HEIGHT_M, MASS_KG)
+    q, sim = _coordinates(throws, skeleton, seed)
+    n_frames = q.shape[1]
+    step = int(round(EMG_RATE_HZ / MOCAP_RATE_HZ))
+    markers = plug_in_gait_markers(skeleton)
+    positions = marker_positions(skeleton, q, markers)
+    labels = [m[0] for m in markers]
+    releases = release_times(
+        throws, positions[:, labels.index("RFIN")], positions[:, labels.index("RSHO")], MOCAP_RATE_HZ
+    )
+    emg = _raw_emg(sim["excitation"][:, : n_frames * step], seed, ecg)
+    events = _events(throws, releases)
+    write_c3d(
+        out / "throwing.c3d",
+        markers=MarkerRecording(labels, MOCAP_RATE_HZ, positions),
+        analogs=Recording(list(C3D_LABELS), emg.rate_hz, emg.data),
+        events=events,
+    )
+    _write_emg_csv(out / "throwing_emg.csv", EMG_CHANNELS, emg.data, EMG_RATE_HZ)
+    write_mot(out / "throwing.mot", JointTrajectory(skeleton.dof_names, MOCAP_RATE_HZ, q), in_degrees=True)
+    write_bvh(out / "throwing.bvh", _bvh_from_coordinates(skeleton, q, MOCAP_RATE_HZ), precision=3)
+    _write_table(
+        out / "events.csv",
+        ["label", "time_s", "context"],
+        np.array([[e.label, f"{e.time_s:.3f}", e.context] for e in events], dtype=object),
+        "%s",
+    )
+    C100 = sim["C"][:, : n_frames * step : step]
+    _write_table(
+        out / "ground_truth_coefficients.csv",
+        ["time", "agonist", "antagonist"],
+        np.column_stack([np.arange(n_frames) / MOCAP_RATE_HZ, C100.T]),
+        "%.6g",
+    )
+    truth = _truth(seed, throws, releases, sim["excitation"])
     _write_json(out / "ground_truth.json", truth)
     (out / "README.md").write_text(README.format(seed=seed, duration=duration_s(throws)), encoding="utf-8")
     for path in out.iterdir():

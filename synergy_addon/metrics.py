@@ -5,11 +5,24 @@
   (the paper's Tables 1 and 2); it is negative when the fit is worse than
   the recording's mean, and NaN when the recording is constant.
 * The cross-correlation of an original and an optimised coefficient curve
-  is the normalised (Pearson) correlation of the curve with the other one
-  shifted by each lag (Figures 11 and 12); 1 means the same shape.
+  (Figures 11 and 12) is, at each lag k (samples), Pearson's r of the
+  samples the two curves share once ``c_b`` is shifted by k::
+
+      x = c_a[t], y = c_b[t + k]   for the t where both exist (T - |k| samples)
+      r(k) = sum (x - mean x)(y - mean y) / sqrt(sum (x - mean x)^2 sum (y - mean y)^2)
+
+  so 1 means the same shape at that lag whatever the amplitude and offset,
+  and r(0) is exactly ``numpy.corrcoef``. Means and norms are those of the
+  overlap, not of the whole curves (unlike MATLAB's ``xcorr(..., 'coeff')``,
+  which divides by the full-length norms and so shrinks towards 0 as the lag
+  grows): a shape shifted by k samples scores 1 at lag k. Lags stop at
+  ``max_lag_s`` (0.5 s), where the overlap is still most of the curve. This
+  is the project's one cross-correlation; the solve stores it per synergy
+  with :func:`cross_correlation_document`.
 
 Public API: :func:`r_squared(q, q_target, names=None) -> {dof: r2}`,
-:func:`normalised_cost(q, q_target)`, :func:`cross_correlation(c_a, c_b, rate_hz, max_lag_s=0.5) -> CrossCorrelation`
+:func:`normalised_cost(q, q_target)`, :func:`cross_correlation(c_a, c_b, rate_hz, max_lag_s=0.5) -> CrossCorrelation`,
+:func:`cross_correlation_document(c_ref, c, rate_hz, max_lag_s=0.5) -> dict`
 """
 
 from __future__ import annotations
@@ -62,12 +75,21 @@ class CrossCorrelation:
 def cross_correlation(
     c_a: np.ndarray, c_b: np.ndarray, rate_hz: float, max_lag_s: float = 0.5
 ) -> CrossCorrelation:
-    """Normalised cross-correlation of rows of ``c_a`` and ``c_b`` over lags up to ``max_lag_s``.
+    """Pearson's r of rows of ``c_a`` and ``c_b`` (N x T) over their overlap at each lag up to ``max_lag_s``.
 
-    A positive lag means ``c_b`` is late relative to ``c_a``.
+    ``rate_hz`` is the sample rate of the curves (Hz); lags are returned in
+    seconds. A positive lag means ``c_b`` is late relative to ``c_a``. A
+    constant overlap gives NaN at that lag. See the module docstring for the
+    normalisation.
     """
     a, b = _pair(c_a, c_b)
     n = a.shape[1]
+    if n < 2 or rate_hz <= 0 or max_lag_s < 0:
+        raise InputError(
+            f"a cross-correlation needs curves of 2 samples or more, a positive rate and a lag >= 0 "
+            f"(got {n} samples, {rate_hz!r} Hz, {max_lag_s!r} s)",
+            field="max_lag_s",
+        )
     max_lag = min(int(round(max_lag_s * rate_hz)), n - 2)
     lags = np.arange(-max_lag, max_lag + 1)
     values = np.full((a.shape[0], lags.size), np.nan)
@@ -87,3 +109,27 @@ def cross_correlation(
         peak_lag_s=lags[best] / rate_hz,
         zero_lag=values[:, max_lag],
     )
+
+
+def cross_correlation_document(
+    c_ref: np.ndarray, c: np.ndarray, rate_hz: float, max_lag_s: float = 0.5
+) -> dict:
+    """:func:`cross_correlation` of the first ``min(T_ref, T)`` samples, as JSON-ready lists per synergy.
+
+    ``{"rate_hz", "synergies": [{"lags_s", "r", "peak_r", "peak_lag_s", "zero_lag_r"}, ...]}``.
+    """
+    n = min(np.shape(c_ref)[1], np.shape(c)[1])
+    xc = cross_correlation(np.asarray(c_ref)[:, :n], np.asarray(c)[:, :n], rate_hz, max_lag_s=max_lag_s)
+    return {
+        "rate_hz": rate_hz,
+        "synergies": [
+            {
+                "lags_s": np.asarray(xc.lags_s).tolist(),
+                "r": np.asarray(xc.values[i]).tolist(),
+                "peak_r": float(xc.peak[i]),
+                "peak_lag_s": float(xc.peak_lag_s[i]),
+                "zero_lag_r": float(xc.zero_lag[i]),
+            }
+            for i in range(xc.values.shape[0])
+        ],
+    }

@@ -11,6 +11,8 @@ import pytest
 from synergy_addon.errors import ConfigError, InputError, SynergyWarning
 from synergy_addon.recording import Event, Recording
 from synergy_addon.synergies.emg import (
+    EcgMethod,
+    Normalisation,
     ProcessingSettings,
     TrialSet,
     design_filters,
@@ -135,6 +137,9 @@ def test_envelope_of_constant_noise_has_the_expected_level_and_rate():
     # rectified Gaussian noise: mean |x| = sqrt(2/pi) * RMS
     core = env.data[:, 50:-50]
     assert np.mean(core) == pytest.approx(np.sqrt(2 / np.pi) * amp, rel=0.03)
+    # negative control: without the full-wave rectification the same bound fails (the mean is ~0)
+    unrectified = process_emg(rec, ProcessingSettings(normalise="none", rectify=False)).data[:, 50:-50]
+    assert np.mean(unrectified) != pytest.approx(np.sqrt(2 / np.pi) * amp, rel=0.03)
     peak = process_emg(rec)
     np.testing.assert_allclose(peak.data.max(axis=1), 1.0)
     np.testing.assert_allclose(peak.data, env.data / env.data.max(axis=1, keepdims=True))
@@ -169,10 +174,18 @@ def test_mvc_normalisation_and_peak_across_trials():
 def test_settings_are_validated():
     with pytest.raises(ConfigError, match="band_high_hz"):
         ProcessingSettings(band_low_hz=100, band_high_hz=50).validate()
-    with pytest.raises(ConfigError, match="normalise"):
-        ProcessingSettings(normalise="max").validate()
-    with pytest.raises(ConfigError, match="ecg"):
+    # options are enums spelled as in the TOML and on the command line; a misspelling is one sentence
+    with pytest.raises(ConfigError) as err:
+        ProcessingSettings(normalise="peek").validate()
+    assert err.value.field == "normalise"
+    assert "unknown normalisation 'peek'; use one of peak, mvc, none. Did you mean 'peak'?" in str(err.value)
+    with pytest.raises(ConfigError, match="unknown ECG method 'template'; use one of none, ica, highpass"):
         ProcessingSettings(ecg="template").validate()
+    s = ProcessingSettings(normalise="mvc", ecg="ica")
+    assert s.normalise is Normalisation.MVC and s.ecg is EcgMethod.ICA and s.normalise == "mvc"
+    assert s.to_dict()["normalise"] == "mvc" and type(s.to_dict()["ecg"]) is str
+    with pytest.raises(InputError, match="unknown ECG method 'wavelet'"):
+        remove_ecg(np.zeros((2, 100)), 1000.0, method="wavelet")
     with pytest.raises(ConfigError, match="lowpass_order"):
         ProcessingSettings(lowpass_order=0).validate()
     with pytest.raises(InputError, match="no channels"):

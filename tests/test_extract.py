@@ -8,6 +8,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import ARM_LIFTING_C3D
+from goldens import assert_image_matches, golden_values
 
 from synergy_addon import cli
 from synergy_addon.commands import extract as X
@@ -17,6 +19,7 @@ from synergy_addon.synergies.nmf import extract_synergies, match_synergies, vaf_
 from synergy_addon.testing.synthetic import bump_coefficients, raw_emg_from_envelopes
 
 PYOMECA = "pyomeca_arm_lifting"
+ARM = ARM_LIFTING_C3D
 W_TRUE = np.array([[0.9, 0.1], [0.7, 0.2], [0.1, 0.8], [0.2, 0.9], [0.5, 0.5], [0.05, 0.6]])
 
 
@@ -30,12 +33,9 @@ def _read(path, channels=None):
 
 @pytest.fixture(scope="module")
 def pyomeca_envelopes():
-    from conftest import SHARED_DATA
-
-    path = SHARED_DATA / PYOMECA / "markers_analogs.c3d"
-    if not path.is_file():
-        pytest.skip(f"real recordings not found at {SHARED_DATA}")
-    rec = _read(path)
+    if not ARM.is_file():
+        pytest.skip(f"the real arm-lifting recording is not at {ARM} (set SYNERGY_SHARED_DATA)")
+    rec = _read(ARM)
     with warnings.catch_warnings():
         warnings.simplefilter("error", SynergyWarning)  # real EMG: nothing flat, saturated or gapped
         return process_emg(rec)
@@ -68,29 +68,74 @@ def test_c3d_and_csv_export_give_the_same_envelopes(shared_data):
     np.testing.assert_array_equal(same, a)
 
 
+def test_generated_c3d_and_csv_give_the_same_envelopes():
+    # The same check on the generated sample's two files (written by this project), so it
+    # runs without ../shared/data: the CSV holds the C3D's EMG in 0.1 uV steps.
+    from conftest import SAMPLES
+
+    c3d = _read(SAMPLES / "throwing" / "throwing.c3d")
+    csv = _read(SAMPLES / "throwing" / "throwing_emg.csv")
+    assert c3d.channels == csv.channels
+    raw_diff = np.abs(c3d.data - csv.data).max()
+    assert raw_diff <= 0.0501e-6  # half a 0.1 uV step
+    none = ProcessingSettings(normalise="none")
+    a, b = process_emg(c3d, none).data, process_emg(csv, none).data
+    rel = np.abs(a - b).max() / np.abs(a).max()
+    print(
+        f"generated C3D vs CSV: raw {raw_diff:.2e} V, envelopes {np.abs(a - b).max():.2e} V, relative {rel:.2e}"
+    )
+    assert np.abs(a - b).max() < raw_diff / 3 and rel < 5e-5
+    # negative control: a 0.1 % gain error in one file breaks the same bound
+    scaled = process_emg(replace(csv, data=csv.data * 1.001), none).data
+    assert not np.abs(a - scaled).max() / np.abs(a).max() < 5e-5
+
+
 def test_pyomeca_vaf_curve_close_to_the_readme(pyomeca_envelopes):
     A = pyomeca_envelopes.data
     assert A.shape == (13, 580)
     curve = vaf_curve(A, 4, restarts=3)
     vafs = np.array([s.vaf for s in curve])
     print("pyomeca VAF N=1..4:", np.round(vafs, 4))
-    # README: about 0.86, 0.91, 0.94, 0.955; this processing gives 0.848, 0.901, 0.927, 0.948
+    # The pyomeca README quotes about 0.86, 0.91, 0.94, 0.955 for its own processing.
     np.testing.assert_allclose(vafs, [0.86, 0.91, 0.94, 0.955], atol=0.02)
-    np.testing.assert_allclose(vafs, [0.8478, 0.9006, 0.9268, 0.9476], atol=0.002)
+    golden = golden_values(
+        "pyomeca_vaf_curve",
+        {"vaf": [round(float(v), 4) for v in vafs], "atol": 0.002},
+        "tests/test_extract.py::test_pyomeca_vaf_curve_close_to_the_readme",
+        "VAF for N = 1..4 of the 13 EMG channels of pyomeca's arm-lifting markers_analogs.c3d, default "
+        "processing (Appendix A), 3 restarts; atol covers other BLAS and NMF restarts",
+    )
+    np.testing.assert_allclose(vafs, golden["vaf"], atol=golden["atol"])
+    # negative control: the same bound refuses the curve of another processing (20 Hz envelope low-pass)
+    other = vaf_curve(process_emg(_read(ARM), ProcessingSettings(lowpass_hz=20.0)).data, 4, restarts=1)
+    assert not np.allclose([s.vaf for s in other], golden["vaf"], atol=golden["atol"])
     assert np.all(np.diff(vafs) > 0)
     assert all(s.converged for s in curve)
 
 
-def test_pyomeca_vaf_at_least_scikit_learn(pyomeca_envelopes):
+def _vaf_at_least_scikit_learn(A: np.ndarray) -> None:
     from sklearn.decomposition import NMF
 
-    A = pyomeca_envelopes.data
     for n in (2, 3):
         ours = extract_synergies(A, n, restarts=3).vaf
         m = NMF(n, init="nndsvda", solver="cd", max_iter=1000, tol=1e-6, random_state=0)
         Wm = m.fit_transform(A)
         ref = 1 - np.sum((A - Wm @ m.components_) ** 2) / np.sum(A**2)
         assert ours >= ref - 1e-4, (n, ours, ref)
+        # negative control: one synergy fewer does not reach scikit-learn's N
+        assert extract_synergies(A, n - 1, restarts=1).vaf < ref - 1e-4, n
+
+
+def test_pyomeca_vaf_at_least_scikit_learn(pyomeca_envelopes):
+    _vaf_at_least_scikit_learn(pyomeca_envelopes.data)
+
+
+def test_generated_sample_vaf_at_least_scikit_learn():
+    # The same comparison on the generated throwing sample, so it runs without ../shared/data.
+    from conftest import SAMPLES
+
+    rec = _read(SAMPLES / "throwing" / "throwing.c3d")
+    _vaf_at_least_scikit_learn(process_emg(rec).data)
 
 
 def _synthetic_recording(seed=21):
@@ -109,19 +154,16 @@ def test_extract_and_write_outputs(tmp_path):
     assert result.chosen.n == 2 and not result.n_given
     assert result.trials.n_trials == 3
     np.testing.assert_allclose(result.trials.data.max(axis=1), 1.0)  # peak across the trials
-    _, cos = match_synergies(W_TRUE / W_TRUE.max(0), result.chosen.W)
+    # the synergies put in come back: peak normalisation scales each muscle's row by its peak
+    truth = W_TRUE / W_TRUE.max(0)
+    _, cos = match_synergies(truth, result.chosen.W)
+    print("recovery cosines", np.round(cos, 4))
+    assert np.all(cos >= 0.95)
+    # negative control: the same bound refuses the truth with its muscles in the wrong order
+    assert not np.all(match_synergies(truth[::-1], result.chosen.W)[1] >= 0.95)
     out = X.write_outputs(result, tmp_path / "out", input_file="synthetic.c3d")
-    names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(
-        [
-            "synergies.json",
-            "coefficients.csv",
-            "envelopes.csv",
-            "synergies.png",
-            "coefficients.png",
-            "vaf_curve.png",
-        ]
-    )
+    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))  # the manifest is hidden
+    assert names == sorted(X.OUTPUT_FILES)
     doc = json.loads((out / "synergies.json").read_text())
     assert doc["muscles"] == rec.channels
     assert doc["n"] == 2 and doc["suggested_n"] == 2
@@ -139,13 +181,39 @@ def test_extract_and_write_outputs(tmp_path):
     np.testing.assert_allclose(coef["c1"], result.chosen.C[0], rtol=1e-8, atol=1e-12)
     env = np.genfromtxt(out / "envelopes.csv", delimiter=",", names=True)
     assert env.dtype.names == ("time_s", *rec.channels)
-    assert (out / "synergies.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the figures look as they did when they were checked by eye (tests/golden/README.md)
+    for name in ("synergies", "coefficients", "vaf_curve"):
+        assert_image_matches(out / f"{name}.png", f"extract_{name}", PRODUCED_BY)
     # one trial's coefficients back out
     assert result.trials.coefficients_of_trial(result.chosen.C, 1).shape == (2, 300)
     # writing again replaces the folder, leaving nothing beside it
     X.write_outputs(result, tmp_path / "out", plots=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     assert not (tmp_path / "out" / "synergies.png").exists()
+
+
+PRODUCED_BY = "tests/test_extract.py::test_extract_and_write_outputs"
+
+
+def test_a_figure_of_other_data_differs_from_the_golden_one(tmp_path):
+    """Negative control of the figure comparison: other data, or another N marked, fails it."""
+    from goldens import FAILED_PIXELS_ALLOWED, GOLDEN, image_difference, read_png
+
+    from synergy_addon import plots
+
+    rec = _synthetic_recording()
+    result = X.extract(rec, windows=[(0.2, 3.0), (3.0, 6.0), (6.0, 9.8)], restarts=1)
+    s, tr = result.chosen, result.trials
+    plots.plot_synergies(s.W[:, ::-1], s.muscles, tmp_path / "swapped.png")
+    plots.plot_coefficients(s.C[::-1], tr.rate_hz, tmp_path / "coef.png", tr.boundaries, tr.labels)
+    vafs = [c.vaf for c in result.curve]
+    plots.plot_vaf_curve(list(range(1, 7)), vafs, tmp_path / "vaf.png", 0.9, 3)
+    for drawn, golden in (("swapped", "synergies"), ("coef", "coefficients"), ("vaf", "vaf_curve")):
+        diff = image_difference(
+            read_png(tmp_path / f"{drawn}.png"), read_png(GOLDEN / f"extract_{golden}.png")
+        )
+        print(drawn, f"{100 * diff:.2f} % of the pixels differ")
+        assert diff > FAILED_PIXELS_ALLOWED, drawn
 
 
 def test_failed_write_leaves_nothing_half_written(tmp_path, monkeypatch):
@@ -210,12 +278,20 @@ def test_cli_options_reach_the_settings(monkeypatch, tmp_path, capsys):
     assert rc == 1 and "window 1 (0.5-20 s) lies outside the recording" in err
 
 
-def test_unknown_muscle_is_one_clear_error(shared_data, tmp_path, capsys):
-    path = shared_data / PYOMECA / "markers_analogs.c3d"
+@pytest.mark.parametrize("recording", ["pyomeca", "generated"])
+def test_unknown_muscle_is_one_clear_error(recording, tmp_path, capsys):
+    from conftest import SAMPLES
+
+    if recording == "pyomeca":
+        if not ARM.is_file():
+            pytest.skip(f"the real arm-lifting recording is not at {ARM} (set SYNERGY_SHARED_DATA)")
+        path = ARM
+    else:
+        path = SAMPLES / "throwing" / "throwing.c3d"  # the generated sample has a 'Biceps' channel too
     rc = cli.main(["extract", str(path), "--muscles", "Bicep", "--out", str(tmp_path / "r"), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 1
-    assert "Bicep" in err and "Biceps" in err
+    assert "Bicep" in err and "Did you mean 'Biceps'?" in err
     assert not (tmp_path / "r").exists()
 
 
@@ -224,10 +300,9 @@ def test_n_larger_than_muscles_in_extract():
         X.extract(_synthetic_recording(), n=9)
 
 
-def test_activations_are_not_filtered_again(shared_data):
+def _check_activations_are_not_filtered_again(path, lowered_to: str) -> None:
     from synergy_addon.io import read_emg
 
-    path = shared_data / "opensim_arm26" / "arm26_StaticOptimization_activation.sto"
     rec = read_emg(path)
     with pytest.warns(
         SynergyWarning, match="dimensionless.*band-pass, rectification and low-pass were skipped"
@@ -242,11 +317,30 @@ def test_activations_are_not_filtered_again(shared_data):
     doc = X.synergies_document(result, str(path))
     assert doc["processing"]["envelope_input"] is True
     assert any("dimensionless" in n for n in doc["notes"])
-    # --input emg forces the EMG chain (whose band edge then has to come down to 54 Hz)
-    with pytest.warns(SynergyWarning, match="lowered to 54 Hz"):
+    # negative control: --input emg forces the EMG chain (whose band edge then has to come
+    # down below the file's Nyquist frequency), and the by-hand envelopes no longer match
+    with pytest.warns(SynergyWarning, match=f"lowered to {lowered_to}"):
         filtered = X.extract(rec, restarts=1, input_kind="emg")
     assert not filtered.settings.envelope_input
     assert np.abs(filtered.trials.data - by_hand).max() > 0.1
+
+
+def test_activations_are_not_filtered_again(shared_data):
+    # OpenSim's own static-optimisation output
+    path = shared_data / "opensim_arm26" / "arm26_StaticOptimization_activation.sto"
+    _check_activations_are_not_filtered_again(path, "54 Hz")
+
+
+def test_generated_activations_are_not_filtered_again(tmp_path):
+    # The same check on an activation .sto this project writes, so it runs without ../shared/data.
+    from synergy_addon.io.opensim import write_sto
+    from synergy_addon.recording import Recording
+
+    rate = 120.0  # not the envelope rate: resampling has work to do
+    C = bump_coefficients(600, rate, [[1.0, 3.0], [2.0, 4.2]], 0.3)
+    act = np.clip(0.02 + W_TRUE[:3] @ C, 0.0, 1.0)
+    write_sto(tmp_path / "act.sto", Recording(["a", "b", "c"], rate, act, start_time_s=0.25))
+    _check_activations_are_not_filtered_again(tmp_path / "act.sto", "54 Hz")
 
 
 def test_output_folder_with_other_files_is_refused(tmp_path, capsys):
@@ -265,7 +359,9 @@ def test_output_folder_with_other_files_is_refused(tmp_path, capsys):
     empty.mkdir()
     X.write_outputs(result, empty, plots=False)
     X.write_outputs(result, empty, plots=False)
-    assert sorted(p.name for p in empty.iterdir()) == ["coefficients.csv", "envelopes.csv", "synergies.json"]
+    assert sorted(p.name for p in empty.iterdir() if not p.name.startswith(".")) == [
+        "coefficients.csv", "envelopes.csv", "synergies.json"
+    ]  # fmt: skip
     # the command checks --out (and the NMF options) before reading anything
     rc = cli.main(["extract", "missing.c3d", "--out", str(mine), "--quiet"])
     assert rc == 1 and "not synergy outputs" in capsys.readouterr().err

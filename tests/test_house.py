@@ -7,14 +7,16 @@ import subprocess
 import sys
 import tomllib
 
+import pytest
 from conftest import REPO
 
 FORBIDDEN = {"bpy", "mathutils", "bmesh", "bgl", "gpu", "blf"}
 
 
-def test_solver_never_imports_blender_modules():
+def blender_imports(paths) -> list[str]:
+    """``file:line imports name`` for each absolute import of a Blender module in ``paths``."""
     offenders = []
-    for path in sorted((REPO / "synergy_addon").rglob("*.py")):
+    for path in paths:
         tree = ast.parse(path.read_text(), filename=str(path))
         for node in ast.walk(tree):
             names = []
@@ -22,10 +24,21 @@ def test_solver_never_imports_blender_modules():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names = [node.module]
-            for name in names:
-                if name.split(".")[0] in FORBIDDEN:
-                    offenders.append(f"{path.relative_to(REPO)}:{node.lineno} imports {name}")
-    assert not offenders, "\n".join(offenders)
+            offenders += [
+                f"{path.name}:{node.lineno} imports {n}" for n in names if n.split(".")[0] in FORBIDDEN
+            ]
+    return offenders
+
+
+def test_solver_never_imports_blender_modules(tmp_path):
+    assert not blender_imports(sorted((REPO / "synergy_addon").rglob("*.py")))
+    # negative control: the scan finds each way of importing Blender, even inside a function
+    bad = tmp_path / "bad.py"
+    bad.write_text(
+        "import numpy\ndef f():\n    import bpy\n    from mathutils.geometry import x\nimport bmesh as b\n"
+    )
+    assert sorted(blender_imports([bad])) == ["bad.py:3 imports bpy", "bad.py:4 imports mathutils.geometry",
+                                      "bad.py:5 imports bmesh"]  # fmt: skip
 
 
 def test_solver_imports_without_blender_in_a_fresh_interpreter():
@@ -37,27 +50,45 @@ def test_solver_imports_without_blender_in_a_fresh_interpreter():
         "for m in pkgutil.walk_packages(synergy_addon.__path__, 'synergy_addon.'):\n"
         "    if not m.name.endswith('__main__'):\n"
         "        importlib.import_module(m.name)\n"
+        "print(len(list(pkgutil.walk_packages(synergy_addon.__path__, 'synergy_addon.'))))\n"
     )
-    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, capture_output=True, text=True)
+    assert int(out.stdout.split()[-1]) > 30  # the walk really reached the subpackages
+
+
+def manifest_problems(manifest: dict) -> list[str]:
+    """What a Blender 4.2+ extension manifest lacks that this extension needs."""
+    want = {"schema_version": "1.0.0", "blender_version_min": "4.2.0", "license": ["SPDX:GPL-3.0-or-later"]}
+    problems = [f"{k} is {manifest.get(k)!r}, not {v!r}" for k, v in want.items() if manifest.get(k) != v]
+    if not manifest.get("permissions", {}).get("files"):
+        problems.append("no files permission")
+    excluded = manifest.get("build", {}).get("paths_exclude_pattern", [])
+    problems += [f"{p} not excluded from the zip" for p in ("/tests/", "/tools/", "/benchmarks/", "/samples/", "/.ci/")
+                 if p not in excluded]  # fmt: skip
+    return problems
 
 
 def test_manifest_declares_what_blender_needs():
     manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text())
-    assert manifest["schema_version"] == "1.0.0"
-    assert manifest["blender_version_min"] == "4.2.0"
-    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
-    assert manifest["permissions"]["files"]
-    excluded = manifest["build"]["paths_exclude_pattern"]
-    for path in ("/tests/", "/tools/", "/benchmarks/", "/samples/", "/.ci/"):
-        assert path in excluded
+    assert manifest_problems(manifest) == []
+    # negative control: a manifest that ships the tests and has no licence is refused
+    broken = {**manifest, "license": [], "build": {"paths_exclude_pattern": ["/tools/"]}}
+    assert len(manifest_problems(broken)) == 5
 
 
-def test_cli_help_lists_commands():
-    out = subprocess.run(
-        [sys.executable, "-m", "synergy_addon", "--help"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert "COMMAND" in out.stdout
+def test_cli_help_lists_every_command_with_its_help(capsys):
+    from synergy_addon import cli
+
+    modules = list(cli._command_modules())
+    names = [m.NAME for m in modules]
+    assert {"extract", "motion", "solve", "demo"} <= set(names)
+    assert cli.main([]) == 2  # no command: the help, and a usage exit status
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the help lines
+    # each command is listed with the first words of its own HELP sentence
+    missing = [m.NAME for m in modules if f"{m.NAME} {' '.join(m.HELP.split()[:4])}" not in text]
+    assert not missing
+    # negative control: a command that is not registered is not in the help, and is refused
+    assert "nonsense Extract" not in text
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["nonsense"])
+    assert exc.value.code == 2 and "invalid choice: 'nonsense'" in capsys.readouterr().err

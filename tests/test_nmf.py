@@ -7,9 +7,9 @@ import pytest
 from scipy.optimize import nnls
 
 from synergy_addon.errors import InputError
+from synergy_addon.metrics import cross_correlation
 from synergy_addon.synergies.emg import ProcessingSettings, process_emg
 from synergy_addon.synergies.nmf import (
-    cross_correlation,
     extract_synergies,
     fit_coefficients,
     match_synergies,
@@ -152,20 +152,28 @@ def test_match_synergies_permutation_and_rectangular():
 
 
 def test_cross_correlation_identical_shifted_and_by_hand():
+    # The one cross-correlation (metrics): Pearson's r over the overlap at each lag.
     t = np.arange(500) / 100.0
     x = np.exp(-0.5 * ((t - 2.0) / 0.2) ** 2)
-    lags, r = cross_correlation(x, x, 50)
-    assert r[lags == 0][0] == pytest.approx(1.0)
-    assert r.max() == pytest.approx(1.0)
+    xc = cross_correlation(x, x, 100.0, max_lag_s=0.5)
+    assert xc.lags_s.size == 101 and xc.zero_lag[0] == pytest.approx(1.0)
+    assert xc.peak[0] == pytest.approx(1.0) and xc.peak_lag_s[0] == 0.0
     y = np.roll(x, 7)
-    lags, r = cross_correlation(x, y, 50)
-    assert lags[np.argmax(r)] == 7
-    # lag 0 equals Pearson's r
+    xc = cross_correlation(x, y, 100.0, max_lag_s=0.5)
+    assert xc.peak_lag_s[0] == pytest.approx(0.07)
+    # a shifted shape scores 1 at its lag (overlap normalisation, not the full-length one)
+    assert xc.peak[0] == pytest.approx(1.0, abs=1e-12)
+    # by hand at lag 7 and -3, and Pearson's r at lag 0
     z = np.random.default_rng(0).random(500)
-    _, r = cross_correlation(x, z, 0)
-    assert r[0] == pytest.approx(np.corrcoef(x, z)[0, 1])
-    with pytest.raises(InputError, match="same length"):
-        cross_correlation(x, x[:-1], 3)
+    xc = cross_correlation(x, z, 100.0, max_lag_s=0.1)
+    lags = np.round(xc.lags_s * 100).astype(int)
+    for k in (7, -3, 0):
+        a, b = (x[: 500 - k], z[k:]) if k >= 0 else (x[-k:], z[: 500 + k])
+        assert xc.values[0][lags == k][0] == pytest.approx(np.corrcoef(a, b)[0, 1], abs=1e-12)
+    # negative control: an unrelated curve is far from 1 at every lag
+    assert np.nanmax(np.abs(xc.values)) < 0.2
+    with pytest.raises(InputError, match="differs from target shape"):
+        cross_correlation(x, x[:-1], 100.0)
 
 
 def test_bad_inputs_raise_input_error_with_sentences():
@@ -199,6 +207,9 @@ def test_recovery_from_synthetic_raw_emg():
     print("recovery cosines", cos, "VAF", s.vaf)
     assert cos.min() >= 0.98
     assert s.vaf >= 0.95
+    # negative controls: the same bounds refuse one synergy too few and the truth's muscles shuffled
+    assert extract_synergies(env.data, 1, restarts=1).vaf < 0.95
+    assert match_synergies(W_TRUE[[2, 0, 4, 1, 5, 3]], s.W)[1].min() < 0.98
     # the coefficients come back too (up to the sqrt(2/pi) * amplitude scale)
     for i in range(2):
         assert np.corrcoef(C[i], s.C[perm[i]])[0, 1] > 0.95

@@ -157,13 +157,20 @@ def test_dumas_table_matches_the_published_male_table():
     assert REFERENCE_HEIGHT_M == pytest.approx((70 + 433 + 432 + 94 + 477 + 244) / 1000.0)
 
 
+def _whole_body_com(sk, poses, mass=lambda s: s.mass) -> np.ndarray:
+    """Mass-weighted mean of the segment COMs in the world frame (m)."""
+    com = sum(mass(s) * (poses[s.name][0] + poses[s.name][1] @ np.asarray(s.com)) for s in sk.segments)
+    return com / sum(mass(s) for s in sk.segments)
+
+
 def test_standing_centre_of_mass_is_anatomically_placed():
     sk = build_skeleton(1.86, 72.0)
     poses = segment_poses(sk, sk.standing_pose())
-    com = sum(s.mass * (poses[s.name][0] + poses[s.name][1] @ np.asarray(s.com)) for s in sk.segments)
-    com = com / sk.total_mass
+    com = _whole_body_com(sk, poses)
     # whole-body COM of a standing man: about 55 to 58 % of stature, on the midline
     assert 0.55 < com[2] / 1.86 < 0.59
+    # negative control: the bound needs the Dumas masses; equal segment masses put the COM at 48 %
+    assert not 0.55 < _whole_body_com(sk, poses, mass=lambda s: 1.0)[2] / 1.86 < 0.59
     assert abs(com[1]) < 1e-3
     # the foot COM lies between the ankle and the ground, ahead of the ankle
     ankle = poses["calcn_r"][0]

@@ -111,6 +111,25 @@ def test_committed_sample_equals_a_fresh_generation(fresh):
     print(f"byte-identical: {len(same)} of {len(FILES)} files")
 
 
+def test_the_comparison_of_a_generation_catches_a_change(truth):
+    """Negative controls of the test above: a changed number, file or seed is caught."""
+    import copy
+
+    changed = copy.deepcopy(truth)
+    changed["throws"][7]["gain"] *= 1 + 1e-8
+    with pytest.raises(AssertionError, match=r"throws\[7\]\.gain"):
+        _assert_json_close(changed, truth)
+    del changed["throws"][17]
+    with pytest.raises(AssertionError, match="throws"):
+        _assert_json_close(changed, truth)
+    # another seed draws another protocol: the committed one belongs to the documented seed
+    gen = _generator()
+    assert truth["seed"] == gen.SEED
+    other = gen.protocol(gen.SEED + 1)
+    assert [round(t.gain, 9) for t in gen.protocol(gen.SEED)] == [t["gain"] for t in truth["throws"]]
+    assert [round(t.gain, 9) for t in other] != [t["gain"] for t in truth["throws"]]
+
+
 def test_protocol_18_throws_6_per_distance_amplitude_grows(truth):
     throws = truth["throws"]
     assert len(throws) == 18
@@ -227,16 +246,16 @@ def test_config_windows_are_the_generated_throws(truth):
 
 
 def test_extraction_recovers_the_generator_synergies(truth):
-    from dataclasses import replace
+    from goldens import golden_values
 
-    from synergy_addon.synergies.emg import ProcessingSettings, TrialSet, process_emg
-    from synergy_addon.synergies.nmf import extract_synergies, match_synergies
+    from synergy_addon.synergies.emg import ProcessingSettings
+    from synergy_addon.synergies.extraction import NmfOptions, extract
+    from synergy_addon.synergies.nmf import match_synergies
 
     cfg = load_config(SAMPLES / "configs" / "throwing.toml")
     rec = read_emg(SAMPLE / "throwing.c3d", channels=list(cfg.emg.muscles.values()))
-    env = process_emg(rec, replace(ProcessingSettings(), normalise="none"))
-    trials = TrialSet.from_windows(env, cfg.trials.windows).normalised_by_peak()
-    s = extract_synergies(trials.data, 2, seed=0, restarts=5)
+    ex = extract(rec, ProcessingSettings(), n=2, windows=cfg.trials.windows, options=NmfOptions(restarts=5))
+    s = ex.chosen
     W_true = np.array(truth["synergies"]["W_peak_normalised"])
     _, cosines = match_synergies(W_true, s.W)
     print(f"throwing sample, N = 2: VAF {s.vaf:.4f}, cosines {np.round(cosines, 4)}")
@@ -244,6 +263,27 @@ def test_extraction_recovers_the_generator_synergies(truth):
     assert np.all(cosines >= 0.95)
     # not trivially exact: the muscle-specific drive keeps the VAF below 100%
     assert s.vaf < 0.995
+    # negative control: the same bound refuses the generator's W before the per-muscle peak
+    # normalisation (cosines 0.93, 0.98): it tells a step of the processing apart
+    assert not np.all(match_synergies(W_true, np.array(truth["synergies"]["W"]))[1] >= 0.95)
+    golden = golden_values(
+        "throwing_extraction",
+        {
+            "vaf_curve": [round(v, 5) for v in ex.vafs],
+            "cosines": [round(float(c), 5) for c in cosines],
+            "atol": 1e-4,
+        },  # fmt: skip
+        "tests/test_throwing_sample.py::test_extraction_recovers_the_generator_synergies",
+        "VAF for N = 1..6 and cosines of the N = 2 synergies with the generator's W_peak_normalised, "
+        "throwing.c3d cut into the 18 windows of throwing.toml, default processing, 5 restarts, seed 0; "
+        "atol covers another BLAS",
+    )
+    np.testing.assert_allclose(ex.vafs, golden["vaf_curve"], atol=golden["atol"])
+    np.testing.assert_allclose(cosines, golden["cosines"], atol=golden["atol"])
+    # negative control: the same tolerance refuses the curve of a 7 Hz envelope low-pass
+    other = extract(rec, ProcessingSettings(lowpass_hz=7.0), n=2, windows=cfg.trials.windows,
+                    options=NmfOptions(restarts=1))  # fmt: skip
+    assert not np.allclose(other.vafs, golden["vaf_curve"], atol=golden["atol"])
 
 
 def test_the_bvh_decodes_to_the_same_coordinates_as_the_mot():
@@ -267,22 +307,56 @@ def test_the_bvh_decodes_to_the_same_coordinates_as_the_mot():
     print(f"BVH vs .mot: worst difference {worst:.4f} (deg or m)")
 
 
-@pytest.mark.slow
-def test_the_demo_beats_the_paper_on_every_dof(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    """One run of the ``demo`` command (seed 0): its printed text, its folder and its PipelineResult.
+
+    The demo solves samples/configs/throwing.toml with stages raw, parameters
+    and coefficients; the seed-0 case of the any-seed test reads the same
+    solve instead of running it again (the raw stage is a replay with the
+    initial muscles and changes nothing downstream).
+    """
+    import contextlib
+    import io
+
+    from synergy_addon import pipeline
     from synergy_addon.cli import main
+
+    solved = []
+    real = pipeline.run_pipeline
+
+    def keep(*args, **kwargs):
+        solved.append(real(*args, **kwargs))
+        return solved[-1]
+
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    printed = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(printed):
+        mp.setattr(pipeline, "run_pipeline", keep)
+        rc = main(["demo", "--out", str(out), "--no-plots"])
+    assert rc == 0 and len(solved) == 1
+    return {"printed": printed.getvalue(), "out": out, "result": solved[0]}
+
+
+TARGET_R2 = 0.95  # the issue's target after stage 3, on every muscle-driven DoF
+
+
+@pytest.mark.slow
+def test_the_demo_beats_the_paper_on_every_dof(demo_run):
     from synergy_addon.pipeline import PAPER_R2
 
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--no-plots"]) == 0
-    printed = capsys.readouterr().out
-    assert "GENERATED" in printed and str(out) in printed
+    out = demo_run["out"]
+    assert "GENERATED" in demo_run["printed"] and str(out) in demo_run["printed"]
     data = json.loads((out / "results.json").read_text())
     paper = PAPER_R2["2-synergy"]
-    for stage in ("parameters", "coefficients"):
+    for stage in ("raw", "parameters", "coefficients"):
         print(stage, {d: round(v, 4) for d, v in data["r2"][stage].items()})
     for dof, ref in paper["coefficients"].items():
         assert data["r2"]["coefficients"][dof] > ref, dof
-        assert data["r2"]["coefficients"][dof] >= 0.95, dof  # the issue's target
+        assert data["r2"]["coefficients"][dof] >= TARGET_R2, dof
+    # negative control: the character with its initial (literature) muscles misses both bounds
+    assert not all(data["r2"]["raw"][d] >= TARGET_R2 for d in paper["coefficients"])
+    assert not all(data["r2"]["raw"][d] > ref for d, ref in paper["coefficients"].items())
     # C(t) keeps its recorded shape: the optimised coefficients correlate with the recorded ones
     assert all(c["peak_r"] > 0.5 for c in data["cross_correlation"].values())
     print("demo timings (s):", {k: round(v, 1) for k, v in data["timings_s"].items()})
@@ -290,7 +364,7 @@ def test_the_demo_beats_the_paper_on_every_dof(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_any_seed_reaches_the_target_after_stage_3(seed):
+def test_any_seed_reaches_the_target_after_stage_3(seed, request):
     """The result must not hinge on a lucky seed: r^2 >= 0.95 on every DoF after C(t) for each."""
     import dataclasses
     import warnings
@@ -298,19 +372,23 @@ def test_any_seed_reaches_the_target_after_stage_3(seed):
     from synergy_addon.errors import SynergyWarning
     from synergy_addon.pipeline import run_pipeline
 
-    config = load_config(SAMPLES / "configs" / "throwing.toml")
-    config = dataclasses.replace(
-        config,
-        solve=dataclasses.replace(config.solve, seed=seed, stages=["parameters", "coefficients"]),
-    )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SynergyWarning)
-        result = run_pipeline(config)
+    if seed == 0:
+        result = request.getfixturevalue("demo_run")["result"]  # the demo's own solve, seed 0
+        assert result.config.solve.seed == 0
+    else:
+        config = load_config(SAMPLES / "configs" / "throwing.toml")
+        config = dataclasses.replace(
+            config,
+            solve=dataclasses.replace(config.solve, seed=seed, stages=["parameters", "coefficients"]),
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SynergyWarning)
+            result = run_pipeline(config)
     r2 = result.r2
     print(f"seed {seed}:", {s: {d: round(v, 4) for d, v in r2[s].items()} for s in r2}, result.timings_s)
     for dof in ("shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r"):
-        assert r2["coefficients"][dof] >= 0.95, (seed, dof)
-        # stage 3 is never reported as better than it is
+        assert r2["coefficients"][dof] >= TARGET_R2, (seed, dof)
+        # stage 3 starts from stage 2's muscles: it must not lose what stage 2 reached
         assert r2["coefficients"][dof] > r2["parameters"][dof] - 0.02, (seed, dof)
     for syn in result.cross_correlation["synergies"]:
         # C(t) keeps its shape: high correlation without shift, and the peak

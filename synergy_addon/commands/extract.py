@@ -22,28 +22,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
-import tempfile
 import warnings
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, SynergyWarning
-from ..progress import CancelToken, ProgressCallback, TerminalProgress, no_progress, subrange
+from ..outputs import MANIFEST, OutputFolder, reserve
+from ..progress import CancelToken, ProgressCallback, TerminalProgress, no_progress
 from ..recording import Recording
-from ..synergies.emg import ProcessingSettings, TrialSet, looks_like_envelopes, parse_windows, process_emg
-from ..synergies.nmf import (
-    DEFAULT_AGREE,
-    DEFAULT_MAX_ITER,
-    DEFAULT_RESTARTS,
-    DEFAULT_TOL,
-    SynergySet,
-    extract_synergies,
-    suggest_n,
-    vaf_curve,
-)
+from ..synergies import extraction
+from ..synergies.emg import ECG_METHODS, NORMALISATIONS, ProcessingSettings, parse_windows
+from ..synergies.extraction import Extraction, InputKind, NmfOptions
+from ..synergies.nmf import DEFAULT_AGREE, DEFAULT_MAX_ITER, DEFAULT_RESTARTS, DEFAULT_TOL
 
 NAME = "extract"
 HELP = "Extract muscle synergies W and coefficients C from an EMG recording (NMF, VAF curve, plots)."
@@ -51,31 +42,7 @@ HELP = "Extract muscle synergies W and coefficients C from an EMG recording (NMF
 FORMAT = "synergy-control/synergies"
 FORMAT_VERSION = 1
 
-
-@dataclass
-class Extraction:
-    """Everything :func:`extract` computed.
-
-    Attributes:
-        trials: the concatenated envelopes A and their trial boundaries.
-        curve: synergy sets for N = 1..n_max (the VAF curve).
-        chosen: the synergy set of the chosen N.
-        suggested_n: smallest N whose VAF reaches ``threshold``.
-        threshold: the VAF threshold (fraction).
-        n_given: whether N was given rather than suggested.
-        settings: the processing settings used.
-        notes: what processing changed or skipped, as sentences.
-    """
-
-    trials: TrialSet
-    curve: list[SynergySet]
-    chosen: SynergySet
-    suggested_n: int
-    threshold: float
-    n_given: bool
-    settings: ProcessingSettings
-    notes: list[str] = field(default_factory=list)
-    nmf: dict = field(default_factory=dict)
+INPUT_KINDS = tuple(k.value for k in InputKind)
 
 
 def extract(
@@ -83,7 +50,7 @@ def extract(
     settings: ProcessingSettings | None = None,
     *,
     n: int | None = None,
-    threshold: float = 0.9,
+    threshold: float = extraction.DEFAULT_THRESHOLD,
     restarts: int = DEFAULT_RESTARTS,
     seed: int = 0,
     tol: float = DEFAULT_TOL,
@@ -97,98 +64,12 @@ def extract(
     agree: int = DEFAULT_AGREE,
     input_kind: str = "auto",
 ) -> Extraction:
-    """Process ``recording`` (raw EMG, volts) and extract synergies.
-
-    Trials come from ``windows`` (seconds), an ``events`` pair of labels
-    (start, stop), onset detection (``onsets``) or, by default, the whole
-    recording. With ``normalise="peak"`` the peak is taken across the trials.
-    ``input_kind``: "emg" (raw EMG, filtered), "envelope" (envelopes or
-    activations, only resampled and normalised) or "auto" (envelope when
-    every channel is dimensionless, as in OpenSim activation files).
-    ``restarts``, ``agree``, ``seed``, ``tol`` and ``max_iter`` are those of
-    :func:`nmf.extract_synergies`. The VAF curve past the first N reaching
-    ``threshold`` (plus 2) uses one restart per N; the chosen N always gets
-    ``restarts``.
-    """
-    settings = settings or ProcessingSettings()
-    settings.validate()
-    if input_kind not in INPUT_KINDS:
-        raise InputError(
-            f"unknown input kind '{input_kind}'; use one of {', '.join(INPUT_KINDS)}", field="input"
-        )
-    notes = []
-    if input_kind == "auto" and not settings.envelope_input and looks_like_envelopes(recording):
-        settings = replace(settings, envelope_input=True)
-        msg = (
-            f"{recording.source or 'the recording'}: every channel is dimensionless (activations or "
-            "envelopes), so band-pass, rectification and low-pass were skipped; pass --input emg to filter"
-        )
-        warnings.warn(msg, SynergyWarning, stacklevel=2)
-        notes.append(msg)
-    elif input_kind != "auto":
-        settings = replace(settings, envelope_input=input_kind == "envelope")
-    D = len(recording.channels)
-    if n is not None and n > D:
-        raise InputError(
-            f"{n} synergies were asked for but only {D} muscles were read; choose --n between 1 and {D}",
-            path=recording.source or None,
-            field="n",
-        )
-    cutting = windows is not None or events is not None or onsets
-    # Peak normalisation is applied after cutting, so the peak is across trials only.
-    proc_settings = (
-        replace(settings, normalise="none") if cutting and settings.normalise == "peak" else settings
-    )
-    env = process_emg(recording, proc_settings, mvc=mvc, progress=subrange(progress, 0.0, 0.3), cancel=cancel)
-    if windows is not None:
-        trials = TrialSet.from_windows(env, windows)
-    elif events is not None:
-        trials = TrialSet.from_events(env, *events)
-    elif onsets:
-        trials = TrialSet.from_onsets(env)
-    else:
-        trials = TrialSet.whole(env)
-    if cutting and settings.normalise == "peak":
-        trials = trials.normalised_by_peak()
-    nmf_args = {"restarts": restarts, "seed": seed, "tol": tol, "max_iter": max_iter, "agree": agree}
-    curve = vaf_curve(
-        trials.data,
-        D,
-        muscles=trials.channels,
-        rate_hz=trials.rate_hz,
-        progress=subrange(progress, 0.3, 0.95),
-        cancel=cancel,
-        threshold=threshold,
-        **nmf_args,
-    )
-    vafs = [s.vaf for s in curve]
-    suggested = suggest_n(vafs, threshold)
-    chosen_n = suggested if n is None else n
-    if curve[chosen_n - 1].restarts < restarts:
-        # A tail point of the curve was chosen: give it the full restarts.
-        curve[chosen_n - 1] = extract_synergies(
-            trials.data,
-            chosen_n,
-            muscles=trials.channels,
-            rate_hz=trials.rate_hz,
-            progress=subrange(progress, 0.95, 1.0),
-            cancel=cancel,
-            **nmf_args,
-        )
-    return Extraction(
-        trials=trials,
-        curve=curve,
-        chosen=curve[chosen_n - 1],
-        suggested_n=suggested,
-        threshold=threshold,
-        n_given=n is not None,
-        settings=settings,
-        notes=notes + [s for s in env.notes if not s.startswith("processing settings:")],
-        nmf=nmf_args,
-    )
-
-
-INPUT_KINDS = ("auto", "emg", "envelope")
+    """:func:`synergies.extraction.extract` with the NMF options spelled as on the command line."""
+    options = NmfOptions(restarts=restarts, agree=agree, seed=seed, tol=tol, max_iter=max_iter)
+    return extraction.extract(
+        recording, settings, n=n, threshold=threshold, options=options, windows=windows, events=events,
+        onsets=onsets, mvc=mvc, input_kind=input_kind, progress=progress, cancel=cancel,
+    )  # fmt: skip
 
 
 def _csv(path: Path, header: list[str], time_s: np.ndarray, rows: np.ndarray) -> None:
@@ -259,7 +140,7 @@ def check_output_folder(out_dir: str | os.PathLike) -> Path:
         return out
     if not out.is_dir():
         raise InputError("the output path is an existing file, not a folder; choose another --out", path=out)
-    foreign = sorted(p.name for p in out.iterdir() if p.name not in OUTPUT_FILES)
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in (*OUTPUT_FILES, MANIFEST))
     if foreign:
         shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
         raise InputError(
@@ -281,19 +162,8 @@ def write_outputs(
     (:func:`check_output_folder`).
     """
     out = check_output_folder(out_dir)
-    parent = out.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
-        # mkdtemp makes a private (0700) folder; give the result the usual permissions.
-        umask = os.umask(0)
-        os.umask(umask)
-        tmp.chmod(0o777 & ~umask)
-    except OSError as exc:
-        raise InputError(
-            f"cannot create the output folder ({exc.strerror}); choose another --out", path=out
-        ) from None
-    try:
+    with OutputFolder(out, existing="replace") as folder:
+        tmp = folder.tmp
         s = result.chosen
         tr = result.trials
         t = tr.time_s()
@@ -318,16 +188,6 @@ def write_outputs(
                 result.threshold,
                 s.n,
             )
-        old = None
-        if out.exists():
-            old = parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 
@@ -368,7 +228,6 @@ files is refused)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    d = ProcessingSettings()
     parser.epilog = EXAMPLES
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument(
@@ -383,6 +242,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--n", type=int, help="number of synergies (default: the smallest reaching --threshold)"
     )
     parser.add_argument("--out", metavar="DIR", help="output folder (default: ./<file name>_synergies)")
+    _add_nmf_arguments(parser)
+    _add_processing_arguments(parser.add_argument_group("processing (paper, Appendix A)"))
+    t = parser.add_argument_group("trials (default: the whole recording)")
+    t.add_argument("--windows", metavar="A:B,...", help='trial windows in seconds, e.g. "0.5:2.0,3:4.5"')
+    t.add_argument("--events", nargs=2, metavar=("START", "STOP"), help="trials between pairs of C3D events")
+    t.add_argument("--onsets", action="store_true", help="find trials by onset detection on the envelopes")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_nmf_arguments(parser: argparse.ArgumentParser) -> None:
+    """--threshold and the NMF options (restarts, agree, seed, tol, max-iter)."""
     parser.add_argument(
         "--threshold",
         type=float,
@@ -418,7 +289,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="K",
         help=f"NMF iterations per restart ({DEFAULT_MAX_ITER})",
     )
-    g = parser.add_argument_group("processing (paper, Appendix A)")
+
+
+def _add_processing_arguments(g) -> None:
+    """The EMG processing options of Appendix A, with the defaults of ProcessingSettings."""
+    d = ProcessingSettings()
     g.add_argument(
         "--input",
         choices=INPUT_KINDS,
@@ -463,7 +338,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--normalise",
-        choices=["peak", "mvc", "none"],
+        choices=NORMALISATIONS,
         default=d.normalise,
         help="per-muscle normalisation: by its peak across all trials, by the peak of an MVC "
         "recording (--mvc), or none (peak)",
@@ -476,19 +351,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="?",
         const="ica",
         default="none",
-        choices=["none", "ica", "highpass"],
+        choices=ECG_METHODS,
         help="remove ECG artefacts: ica (FastICA, ECG-like components high-passed) or highpass "
         "(every channel high-passed at 30 Hz); --ecg alone: ica (none)",
     )
     g.add_argument(
         "--max-gap", type=float, default=d.max_gap_s, metavar="S", help="longest NaN gap filled, s (0.05)"
     )
-    t = parser.add_argument_group("trials (default: the whole recording)")
-    t.add_argument("--windows", metavar="A:B,...", help='trial windows in seconds, e.g. "0.5:2.0,3:4.5"')
-    t.add_argument("--events", nargs=2, metavar=("START", "STOP"), help="trials between pairs of C3D events")
-    t.add_argument("--onsets", action="store_true", help="find trials by onset detection on the envelopes")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def settings_from_args(args: argparse.Namespace) -> ProcessingSettings:
@@ -526,7 +395,6 @@ def _check_nmf_options(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io import read_emg
 
     if sum(x is not None and x is not False for x in (args.windows, args.events, args.onsets or None)) > 1:
         raise InputError("give only one of --windows, --events and --onsets")
@@ -535,6 +403,15 @@ def run(args: argparse.Namespace) -> int:
     _check_nmf_options(args)
     out = args.out or f"{Path(args.file).stem}_synergies"
     check_output_folder(out)  # before the work, so a bad --out costs nothing
+    # the folder is locked and its disk checked for the whole run (the envelopes, CSVs and figures)
+    size = Path(args.file).stat().st_size if Path(args.file).is_file() else 0
+    with reserve(out, need_bytes=size // 4 + 8 * 1024**2):
+        return _read_extract_write(args, out, settings, windows)
+
+
+def _read_extract_write(args: argparse.Namespace, out, settings, windows) -> int:
+    from ..io import read_emg
+
     recording = read_emg(args.file, channels=args.muscles)
     mvc = read_emg(args.mvc, channels=recording.channels) if args.mvc else None
     bar = None if args.quiet else TerminalProgress()

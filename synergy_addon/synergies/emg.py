@@ -28,102 +28,34 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from ..errors import ConfigError, InputError, SynergyWarning, unknown_name_message
+from ..errors import ConfigError, InputError, SynergyWarning
 from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 from ..recording import Recording
+from .settings import ECG_METHODS, NORMALISATIONS, Choice, EcgMethod, Normalisation, ProcessingSettings
+from .trials import TrialSet, parse_windows
 
-NORMALISATIONS = ("peak", "mvc", "none")
-ECG_METHODS = ("none", "ica", "highpass")
-
-
-@dataclass
-class ProcessingSettings:
-    """How raw EMG becomes envelopes. Defaults follow the paper's Appendix A.
-
-    Attributes:
-        band_low_hz, band_high_hz: band-pass edges in Hz (10-450).
-        band_order: order of the Butterworth design passed to scipy for the
-            band-pass (4: each edge rolls off like a 4th-order filter); run
-            forward and backward, so the magnitude is squared (0.5 at the
-            edges) and the phase is zero.
-        lowpass_hz: low-pass cut-off of the envelope in Hz (6).
-        lowpass_order: Butterworth order of the low-pass (4), zero-phase too.
-        rectify: full-wave rectification (|x|); False only for signals that
-            are envelopes already.
-        target_rate_hz: rate of the envelopes in Hz (100, the kinematic
-            rate); None keeps the EMG rate.
-        normalise: "peak" (per muscle by its peak across all trials),
-            "mvc" (by the peak envelope of an MVC recording) or "none".
-        ecg: "none", "ica" (FastICA, ECG-like components high-passed) or
-            "highpass" (every channel high-passed at ``ecg_highpass_hz``).
-        ecg_highpass_hz: cut-off of the ECG high-pass in Hz (30, as in
-            Willigenburg et al. 2012).
-        max_gap_s: longest NaN gap filled by interpolation, in seconds.
-        saturation_fraction: a channel with more than this fraction of its
-            samples at its extreme value is reported as saturated (warning).
-        envelope_input: the channels are envelopes or activations already
-            (e.g. an OpenSim activation .sto): no ECG removal, band-pass,
-            rectification or low-pass; only gaps, resampling and normalisation.
-    """
-
-    band_low_hz: float = 10.0
-    band_high_hz: float = 450.0
-    band_order: int = 4
-    lowpass_hz: float = 6.0
-    lowpass_order: int = 4
-    rectify: bool = True
-    target_rate_hz: float | None = 100.0
-    normalise: str = "peak"
-    ecg: str = "none"
-    ecg_highpass_hz: float = 30.0
-    max_gap_s: float = 0.05
-    saturation_fraction: float = 0.01
-    envelope_input: bool = False
-
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` naming the first invalid setting."""
-        checks = [
-            ("band_low_hz", self.band_low_hz > 0, "must be positive"),
-            ("band_high_hz", self.band_high_hz > self.band_low_hz, "must be above band_low_hz"),
-            (
-                "band_order",
-                int(self.band_order) == self.band_order and 1 <= self.band_order <= 10,
-                "must be 1-10",
-            ),
-            ("lowpass_hz", self.lowpass_hz > 0, "must be positive"),
-            (
-                "lowpass_order",
-                int(self.lowpass_order) == self.lowpass_order and 1 <= self.lowpass_order <= 10,
-                "must be 1-10",
-            ),
-            (
-                "target_rate_hz",
-                self.target_rate_hz is None or self.target_rate_hz > 0,
-                "must be positive or None",
-            ),
-            ("max_gap_s", self.max_gap_s >= 0, "must be zero or positive"),
-            ("saturation_fraction", 0 < self.saturation_fraction <= 1, "must be in (0, 1]"),
-            ("ecg_highpass_hz", self.ecg_highpass_hz > 0, "must be positive"),
-        ]
-        for name, ok, what in checks:
-            if not ok:
-                raise ConfigError(f"{what}, got {getattr(self, name)!r}", field=name)
-        if self.normalise not in NORMALISATIONS:
-            raise ConfigError(
-                f"unknown normalisation '{self.normalise}'; use one of {', '.join(NORMALISATIONS)}",
-                field="normalise",
-            )
-        if self.ecg not in ECG_METHODS:
-            raise ConfigError(
-                f"unknown ECG method '{self.ecg}'; use one of {', '.join(ECG_METHODS)}", field="ecg"
-            )
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+__all__ = [
+    "ECG_METHODS",
+    "NORMALISATIONS",
+    "Choice",
+    "EcgMethod",
+    "Normalisation",
+    "ProcessingSettings",
+    "TrialSet",
+    "design_filters",
+    "fill_gaps",
+    "looks_like_envelopes",
+    "min_samples",
+    "normalise_envelopes",
+    "parse_windows",
+    "process_emg",
+    "process_trials",
+    "remove_ecg",
+]
 
 
 # --------------------------------------------------------------------------- filters
@@ -180,7 +112,7 @@ def design_filters(settings: ProcessingSettings, rate_hz: float, *, source: str 
     band = _sos(settings.band_order, [settings.band_low_hz, high], "bandpass", rate_hz)
     low = _sos(settings.lowpass_order, settings.lowpass_hz, "lowpass", rate_hz)
     out = {"band_sos": band, "lowpass_sos": low, "band_hz": (float(settings.band_low_hz), high)}
-    if settings.ecg != "none":
+    if settings.ecg != EcgMethod.NONE:
         out["ecg_sos"] = _sos(4, settings.ecg_highpass_hz, "highpass", rate_hz)
     return out
 
@@ -330,21 +262,24 @@ def _is_ecg_component(s: np.ndarray, rate_hz: float, highpass_hz: float) -> bool
 
 
 def remove_ecg(
-    data: np.ndarray, rate_hz: float, *, method: str = "ica", highpass_hz: float = 30.0, seed: int = 0
+    data: np.ndarray, rate_hz: float, *, method: str = EcgMethod.ICA, highpass_hz: float = 30.0, seed: int = 0
 ) -> tuple[np.ndarray, list[str]]:
     """Remove ECG contamination from band-passed EMG (channels x samples, volts).
 
-    ``"ica"``: FastICA on all channels; components that are spiky (kurtosis
+    ``method`` (:class:`EcgMethod`) ``"ica"``: FastICA on all channels; components that are spiky (kurtosis
     > 6) and carry more than 30 % of their power below ``highpass_hz`` are
     taken as ECG and high-passed at ``highpass_hz`` before mixing back (the
     ICA + high-pass procedure of Willigenburg et al. 2012, which keeps the
     EMG power such components carry above the ECG band). With fewer than two
     channels it falls back to ``"highpass"``. ``"highpass"``: every channel
-    high-passed at ``highpass_hz`` (4th-order zero-phase Butterworth).
-    Returns the cleaned data and sentences saying what was done.
+    high-passed at ``highpass_hz`` (4th-order zero-phase Butterworth);
+    ``"none"`` returns the data unchanged. Returns the cleaned data and sentences saying what was done.
     """
+    method = EcgMethod.parse(method, "ecg", "ECG method", error=InputError)
+    if method == EcgMethod.NONE:
+        return data, []
     sos = _sos(4, highpass_hz, "highpass", rate_hz)
-    if method == "ica" and data.shape[0] >= 2:
+    if method == EcgMethod.ICA and data.shape[0] >= 2:
         means = data.mean(axis=1, keepdims=True)
         S, A = fastica(data - means, seed=seed)
         flagged = [i for i in range(S.shape[0]) if _is_ecg_component(S[i], rate_hz, highpass_hz)]
@@ -358,7 +293,7 @@ def remove_ecg(
             f"high-passed at {highpass_hz:g} Hz"
         ]
     notes = []
-    if method == "ica":
+    if method == EcgMethod.ICA:
         notes.append("ECG removal: ICA needs two channels or more; a high-pass was used instead")
     out = np.empty_like(data)
     for i in range(data.shape[0]):
@@ -403,6 +338,9 @@ def _envelopes(
     recording: Recording, settings: ProcessingSettings, progress: ProgressCallback, cancel: CancelToken | None
 ) -> tuple[np.ndarray, list[str]]:
     settings.validate()
+    from ..io.limits import check_envelope_rate
+
+    check_envelope_rate(recording, settings.target_rate_hz)  # refused up front, with the size it would make
     src = recording.source
     rate = recording.rate_hz
     D, n = recording.data.shape
@@ -438,13 +376,13 @@ def _envelopes(
         )
         check_channel(x, channel=name, saturation_fraction=settings.saturation_fraction, source=src)
         cleaned.append(x)
-    if settings.ecg == "ica" and D >= 2:
+    if settings.ecg == EcgMethod.ICA and D >= 2:
         # ICA needs every channel at once: band-pass them all first (one copy of the data).
         band = np.empty((D, n))
         for i, x in enumerate(cleaned):
             band[i] = _filtfilt(filters["band_sos"], x)
         cleaned = None
-        band, ecg_notes = remove_ecg(band, rate, method="ica", highpass_hz=settings.ecg_highpass_hz)
+        band, ecg_notes = remove_ecg(band, rate, method=EcgMethod.ICA, highpass_hz=settings.ecg_highpass_hz)
         notes += ecg_notes
         out = []
         for i in range(D):
@@ -453,14 +391,14 @@ def _envelopes(
             out.append(_envelope_of_band(band[i], rate, filters, settings))
             progress((i + 1) / D, f"envelope of {recording.channels[i]}")
         return np.vstack(out), notes
-    if settings.ecg != "none":
+    if settings.ecg != EcgMethod.NONE:
         notes.append(f"ECG removal: every channel high-passed at {settings.ecg_highpass_hz:g} Hz")
     out = []
     for i in range(D):
         if cancel is not None:
             cancel.check()
         x = cleaned[i]
-        if settings.ecg != "none":
+        if settings.ecg != EcgMethod.NONE:
             x = _filtfilt(filters["ecg_sos"], x)
         out.append(envelope_channel(x, rate, filters, settings))
         cleaned[i] = None  # free the raw copy as soon as it is used
@@ -548,10 +486,10 @@ def normalise_envelopes(
 ) -> list[Recording]:
     """Normalise envelope recordings together: by the common per-channel peak, an MVC, or not at all."""
     envelopes = list(envelopes)
-    if settings.normalise == "none":
+    if settings.normalise == Normalisation.NONE:
         return envelopes
     channels = envelopes[0].channels
-    if settings.normalise == "peak":
+    if settings.normalise == Normalisation.PEAK:
         peak = np.max(np.hstack([e.data for e in envelopes]), axis=1)
         what = "its peak across all trials"
     else:
@@ -561,14 +499,18 @@ def normalise_envelopes(
                 field="normalise",
             )
         mvc_sel = mvc.select(channels)
-        mvc_env = process_emg(mvc_sel, replace(settings, normalise="none"))
+        mvc_env = process_emg(mvc_sel, replace(settings, normalise=Normalisation.NONE))
         peak = mvc_env.data.max(axis=1)
         what = f"its MVC peak ({mvc.source or 'MVC recording'})"
     for name, p in zip(channels, peak):
         if not p > 0:
             raise InputError(
                 "the envelope used for normalisation is zero everywhere; the muscle shows no activity",
-                path=(mvc.source if settings.normalise == "mvc" and mvc is not None else envelopes[0].source)
+                path=(
+                    mvc.source
+                    if settings.normalise == Normalisation.MVC and mvc is not None
+                    else envelopes[0].source
+                )
                 or None,
                 channel=name,
             )
@@ -602,267 +544,3 @@ def process_trials(
     if len({tuple(e.channels) for e in envs}) > 1:
         raise InputError("the trial recordings do not have the same channels in the same order")
     return normalise_envelopes(envs, settings, mvc)
-
-
-# --------------------------------------------------------------------------- trials
-
-
-@dataclass
-class TrialSet:
-    """Trials cut from envelopes and concatenated (the paper's matrix A).
-
-    Attributes:
-        channels: muscle names (rows of ``data``).
-        rate_hz: sample rate of the envelopes in Hz.
-        data: concatenated envelopes, shape (D, T).
-        boundaries: sample index where each trial starts, plus T at the end
-            (length n_trials + 1).
-        labels: one label per trial.
-        windows_s: (start, stop) of each trial in the recording's time, s.
-        source: the file the trials came from.
-    """
-
-    channels: list[str]
-    rate_hz: float
-    data: np.ndarray
-    boundaries: np.ndarray
-    labels: list[str]
-    windows_s: list[tuple[float, float]] = field(default_factory=list)
-    source: str = ""
-
-    @property
-    def n_trials(self) -> int:
-        return len(self.labels)
-
-    def _check_index(self, i: int) -> int:
-        if not -self.n_trials <= i < self.n_trials:
-            raise InputError(
-                f"trial {i} does not exist; there are {self.n_trials} trials", path=self.source or None
-            )
-        return i % self.n_trials
-
-    def trial(self, i: int) -> Recording:
-        """The envelopes of trial ``i`` alone."""
-        i = self._check_index(i)
-        a, b = self.boundaries[i], self.boundaries[i + 1]
-        start = self.windows_s[i][0] if self.windows_s else a / self.rate_hz
-        return Recording(
-            channels=list(self.channels),
-            rate_hz=self.rate_hz,
-            data=self.data[:, a:b].copy(),
-            start_time_s=start,
-            source=self.source,
-            units=["1"] * len(self.channels),
-            notes=[f"trial {self.labels[i]}"],
-        )
-
-    def coefficients_of_trial(self, C: np.ndarray, i: int) -> np.ndarray:
-        """The columns of C (N x T, over the concatenated trials) that belong to trial ``i``."""
-        C = np.asarray(C)
-        if C.ndim != 2 or C.shape[1] != self.data.shape[1]:
-            raise InputError(
-                f"coefficients of shape {C.shape} do not span the {self.data.shape[1]} samples of the trials"
-            )
-        i = self._check_index(i)
-        return C[:, self.boundaries[i] : self.boundaries[i + 1]]
-
-    def time_s(self) -> np.ndarray:
-        """Time over the concatenation, s (continuous, starting at 0)."""
-        return np.arange(self.data.shape[1]) / self.rate_hz
-
-    def normalised_by_peak(self) -> TrialSet:
-        """The same trials with each muscle divided by its peak across all of them."""
-        peak = self.data.max(axis=1)
-        for name, p in zip(self.channels, peak):
-            if not p > 0:
-                raise InputError("no activity in any trial", path=self.source or None, channel=name)
-        return replace(self, data=self.data / peak[:, None])
-
-    # ----------------------------------------------------------- constructors
-
-    @classmethod
-    def whole(cls, envelopes: Recording) -> TrialSet:
-        """The whole recording as a single trial."""
-        end = envelopes.start_time_s + envelopes.n_samples / envelopes.rate_hz
-        return cls.from_windows(envelopes, [(envelopes.start_time_s, end)], labels=["all"])
-
-    @classmethod
-    def from_recordings(cls, envelopes: Sequence[Recording], labels: Sequence[str] | None = None) -> TrialSet:
-        """One trial per envelope recording (all at the same rate, same channels)."""
-        envelopes = list(envelopes)
-        if not envelopes:
-            raise InputError("no trial recordings were given")
-        first = envelopes[0]
-        for e in envelopes[1:]:
-            if e.channels != first.channels:
-                raise InputError(
-                    "the trials do not have the same channels in the same order", path=e.source or None
-                )
-            if e.rate_hz != first.rate_hz:
-                raise InputError(
-                    f"rate {e.rate_hz:g} Hz differs from the first trial's {first.rate_hz:g} Hz; "
-                    "process all trials to the same target rate",
-                    path=e.source or None,
-                )
-        lengths = [e.n_samples for e in envelopes]
-        bounds = np.concatenate(([0], np.cumsum(lengths))).astype(int)
-        labels = (
-            list(labels)
-            if labels is not None
-            else [e.source or f"trial {k + 1}" for k, e in enumerate(envelopes)]
-        )
-        windows = [(e.start_time_s, e.start_time_s + e.n_samples / e.rate_hz) for e in envelopes]
-        return cls(
-            channels=list(first.channels),
-            rate_hz=first.rate_hz,
-            data=np.hstack([e.data for e in envelopes]),
-            boundaries=bounds,
-            labels=labels,
-            windows_s=windows,
-            source=first.source,
-        )
-
-    @classmethod
-    def from_windows(
-        cls, envelopes: Recording, windows: Sequence[tuple[float, float]], labels: Sequence[str] | None = None
-    ) -> TrialSet:
-        """Trials between the given (start, stop) times in seconds (recording time)."""
-        windows = [(float(a), float(b)) for a, b in windows]
-        if not windows:
-            raise InputError("no trial windows were given", path=envelopes.source or None)
-        rate = envelopes.rate_hz
-        t0 = envelopes.start_time_s
-        t_end = t0 + envelopes.n_samples / rate
-        pieces, bounds = [], [0]
-        for k, (a, b) in enumerate(windows):
-            name = f"window {k + 1} ({a:g}-{b:g} s)"
-            if not b > a:
-                raise InputError(
-                    f"{name} does not end after it starts", path=envelopes.source or None, field="windows"
-                )
-            if a < t0 - 0.5 / rate or b > t_end + 0.5 / rate:
-                raise InputError(
-                    f"{name} lies outside the recording ({t0:g}-{t_end:g} s); choose windows inside it",
-                    path=envelopes.source or None,
-                    field="windows",
-                )
-            i0 = max(0, int(math.ceil((a - t0) * rate - 1e-6)))
-            i1 = min(envelopes.n_samples, int(math.ceil((b - t0) * rate - 1e-6)))
-            if i1 - i0 < 2:
-                raise InputError(
-                    f"{name} holds fewer than 2 samples at {rate:g} Hz",
-                    path=envelopes.source or None,
-                    field="windows",
-                )
-            pieces.append(envelopes.data[:, i0:i1])
-            bounds.append(bounds[-1] + i1 - i0)
-        labels = list(labels) if labels is not None else [f"trial {k + 1}" for k in range(len(windows))]
-        if len(labels) != len(windows):
-            raise InputError(f"{len(labels)} labels for {len(windows)} trial windows")
-        return cls(
-            channels=list(envelopes.channels),
-            rate_hz=rate,
-            data=np.hstack(pieces),
-            boundaries=np.asarray(bounds, dtype=int),
-            labels=labels,
-            windows_s=windows,
-            source=envelopes.source,
-        )
-
-    @classmethod
-    def from_events(cls, envelopes: Recording, start_label: str, stop_label: str) -> TrialSet:
-        """Trials from pairs of events: each ``start_label`` to the next ``stop_label``.
-
-        Event times are in the recording's time base (as ``Recording.time_s``).
-        """
-        events = sorted(envelopes.events, key=lambda e: e.time_s)
-        labels_present = sorted({e.label for e in events})
-        for lab in (start_label, stop_label):
-            if lab not in labels_present:
-                raise InputError(
-                    unknown_name_message("event", lab, labels_present), path=envelopes.source or None
-                )
-        windows = []
-        open_t = None
-        for e in events:
-            if e.label == start_label and open_t is None:
-                open_t = e.time_s
-            elif e.label == stop_label and open_t is not None:
-                if e.time_s > open_t:
-                    windows.append((open_t, e.time_s))
-                open_t = None
-        if not windows:
-            raise InputError(
-                f"no '{start_label}' event is followed by a '{stop_label}' event",
-                path=envelopes.source or None,
-            )
-        return cls.from_windows(envelopes, windows)
-
-    @classmethod
-    def from_onsets(
-        cls,
-        envelopes: Recording,
-        *,
-        threshold: float = 0.2,
-        min_duration_s: float = 0.2,
-        merge_gap_s: float = 0.2,
-        pad_s: float = 0.1,
-    ) -> TrialSet:
-        """Trials found by onset detection on the envelopes.
-
-        The activity signal is the mean over muscles of each envelope divided
-        by its own peak. A trial is a stretch where it stays above
-        ``baseline + threshold * (peak - baseline)`` (baseline: its 5th
-        percentile); stretches closer than ``merge_gap_s`` are merged, those
-        shorter than ``min_duration_s`` dropped, and each is widened by
-        ``pad_s`` on both sides (within the recording).
-        """
-        if not 0 < threshold < 1:
-            raise ConfigError(f"onset threshold is a fraction in (0, 1), got {threshold}", field="threshold")
-        data = envelopes.data
-        peak = data.max(axis=1, keepdims=True)
-        peak[peak == 0] = 1.0
-        activity = np.mean(data / peak, axis=0)
-        base = float(np.percentile(activity, 5))
-        level = base + threshold * (float(activity.max()) - base)
-        above = activity > level
-        edges = np.diff(np.concatenate(([0], above.view(np.int8), [0])))
-        starts = list(np.flatnonzero(edges == 1))
-        stops = list(np.flatnonzero(edges == -1))
-        rate = envelopes.rate_hz
-        merged = []
-        for a, b in zip(starts, stops):
-            if merged and (a - merged[-1][1]) / rate < merge_gap_s:
-                merged[-1][1] = b
-            else:
-                merged.append([a, b])
-        merged = [(a, b) for a, b in merged if (b - a) / rate >= min_duration_s]
-        if not merged:
-            raise InputError(
-                f"onset detection found no burst above {threshold:.0%} of the activity range lasting "
-                f"{min_duration_s:g} s; give trial windows instead",
-                path=envelopes.source or None,
-            )
-        pad = int(round(pad_s * rate))
-        t0 = envelopes.start_time_s
-        windows = [
-            (t0 + max(0, a - pad) / rate, t0 + min(envelopes.n_samples, b + pad) / rate) for a, b in merged
-        ]
-        return cls.from_windows(envelopes, windows)
-
-
-def parse_windows(text: str) -> list[tuple[float, float]]:
-    """Parse ``"0.5:2.0,3:4.5"`` into [(0.5, 2.0), (3.0, 4.5)] (seconds)."""
-    out = []
-    for k, part in enumerate(p for p in text.split(",") if p.strip()):
-        try:
-            a, b = part.split(":")
-            out.append((float(a), float(b)))
-        except ValueError:
-            raise InputError(
-                f"trial window {k + 1} ('{part.strip()}') is not START:STOP in seconds, e.g. 0.5:2.0",
-                field="windows",
-            ) from None
-    if not out:
-        raise InputError(f"no trial windows in '{text}'; write them as 0.5:2.0,3:4.5", field="windows")
-    return out

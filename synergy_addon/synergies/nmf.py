@@ -469,6 +469,21 @@ def _normalise(W: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return W[:, order], C[order]
 
 
+def _check_extraction(A, n: int, restarts: int, muscles) -> tuple[np.ndarray, int, list[str]]:
+    """A as floats, N and the muscle names, or InputError naming what is wrong."""
+    A = _check_matrix(A)
+    D, T = A.shape
+    n = _check_n(n, D, T)
+    if restarts < 1:  # checked before the N = D shortcut so bad input is refused alike
+        raise InputError(f"restarts must be at least 1, got {restarts}", field="restarts")
+    muscles = [f"muscle {i + 1}" for i in range(D)] if muscles is None else [str(m) for m in muscles]
+    if len(muscles) != D:
+        raise InputError(f"{len(muscles)} muscle names for {D} rows of the envelope matrix", field="muscles")
+    if not np.any(A):
+        raise InputError("the envelope matrix is all zeros; there is no activity to factorise")
+    return A, n, muscles
+
+
 def extract_synergies(
     A,
     n: int,
@@ -495,18 +510,8 @@ def extract_synergies(
     Restarts stop early once ``agree`` runs have ended with a VAF within
     ``AGREE_VAF`` (1e-4) of the best so far; ``agree=0`` runs them all.
     """
-    A = _check_matrix(A)
-    D, T = A.shape
-    n = _check_n(n, D, T)
-    if restarts < 1:  # checked before the N = D shortcut so bad input is refused alike
-        raise InputError(f"restarts must be at least 1, got {restarts}", field="restarts")
-    if muscles is None:
-        muscles = [f"muscle {i + 1}" for i in range(D)]
-    muscles = [str(m) for m in muscles]
-    if len(muscles) != D:
-        raise InputError(f"{len(muscles)} muscle names for {D} rows of the envelope matrix", field="muscles")
-    if not np.any(A):
-        raise InputError("the envelope matrix is all zeros; there is no activity to factorise")
+    A, n, muscles = _check_extraction(A, n, restarts, muscles)
+    D = A.shape[0]
     rng = np.random.default_rng(seed)
     # Random W scaled so that W C starts at the magnitude of A.
     scale = np.sqrt(float(A.mean()) / n) if A.mean() > 0 else 1.0
@@ -673,34 +678,3 @@ def match_synergies(W_ref, W) -> tuple[np.ndarray, np.ndarray]:
     perm = np.empty(W_ref.shape[1], dtype=int)
     perm[rows] = cols
     return perm, cos[np.arange(W_ref.shape[1]), perm]
-
-
-def cross_correlation(c_ref, c, max_lag: int, *, demean: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised cross-correlation of two coefficient series over lags (paper, Figs 11-12).
-
-    ``r[k] = sum_t x[t] y[t + lag_k] / sqrt(sum x^2 sum y^2)`` with x, y the
-    series (mean removed when ``demean``), so identical series give 1 at
-    lag 0, and a positive lag means ``c`` is delayed with respect to
-    ``c_ref``. Lags are in samples (divide by the rate for seconds).
-    """
-    x = np.asarray(c_ref, dtype=float).ravel()
-    y = np.asarray(c, dtype=float).ravel()
-    if x.size != y.size or x.size == 0:
-        raise InputError(f"the two coefficient series must have the same length, got {x.size} and {y.size}")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        raise InputError("the coefficient series contain NaN or infinite values")
-    max_lag = int(max_lag)
-    if not 0 <= max_lag < x.size:
-        raise InputError(
-            f"max_lag must be between 0 and {x.size - 1} samples, got {max_lag}", field="max_lag"
-        )
-    if demean:
-        x = x - x.mean()
-        y = y - y.mean()
-    denom = np.sqrt(np.sum(x * x) * np.sum(y * y))
-    lags = np.arange(-max_lag, max_lag + 1)
-    if denom == 0:
-        return lags, np.zeros(lags.size)
-    full = np.correlate(y, x, mode="full")  # index T-1 is lag 0
-    mid = x.size - 1
-    return lags, full[mid - max_lag : mid + max_lag + 1] / denom
