@@ -29,7 +29,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from synergy_addon.adaptation.stages import optimise_coefficients, optimise_parameters, raw_stage  # noqa: E402
+from synergy_addon.adaptation import optimise_coefficients, optimise_parameters  # noqa: E402
+from synergy_addon.adaptation.objectives import Trial  # noqa: E402
+from synergy_addon.adaptation.results import simulated_stage  # noqa: E402
 from synergy_addon.character.mjcf import build_mjcf, compile_model  # noqa: E402
 from synergy_addon.character.simulate import Character, Simulator  # noqa: E402
 from synergy_addon.errors import SynergyWarning  # noqa: E402
@@ -96,6 +98,8 @@ def bundled_sample(seeds: list[int], compare: bool = True) -> None:
             base,
             solve=dataclasses.replace(base.solve, seed=seed),
             synergies=dataclasses.replace(base.synergies, compare_n=[5] if compare and k == 0 else []),
+            # validation after stage 2 only: stage 3 on every validation throw is bench_generalisation's job
+            trials=dataclasses.replace(base.trials, validate_stages=["parameters"]),
         )
         result = run_pipeline(config)
         dofs = result.dofs
@@ -120,6 +124,10 @@ def bundled_sample(seeds: list[int], compare: bool = True) -> None:
                     + "; peak lag (s) "
                     + ", ".join(f"{s['peak_lag_s']:+.2f}" for s in syn)
                 )
+        for stage, per_dof in result.r2_validation.items():
+            medians = ", ".join(f"{np.nanmedian(v):.3f}" for v in per_dof.values())
+            print(f"validation ({len(result.validation_labels)} throws) after {stage}: median r^2 {medians}")
+        print("status: " + ", ".join(f"{k} {v['status']}" for k, v in result.stage_status.items()))
         print(f"total {result.timings_s['total']:.1f} s")
     print("targets: parameters < 20 s, coefficients < 20 s, r^2 after C(t) >= 0.95 on each DoF, for any seed")
 
@@ -144,25 +152,24 @@ def main() -> None:
 
     timings, table = {}, {}
     t0 = time.perf_counter()
-    table["1 raw"] = raw_stage(sim, g.synergies, c_rec, rate).r2
+    table["1 raw"] = simulated_stage("raw", Trial(sim, c_rec, rate), g.synergies, c_rec, t0).r2
     timings["1 raw"] = time.perf_counter() - t0
-    # The paper's per-DoF procedure with the same total budget, for comparison.
-    per = optimise_parameters(
-        sim, g.synergies, c_rec, rate, mode="per_dof", seed=args.seed, max_evaluations=700
-    )
-    timings["2 parameters (per DoF, paper)"] = per.time_s
-    table["2 parameters (per DoF, paper)"] = per.r2_after
-    par = optimise_parameters(sim, g.synergies, c_rec, rate, mode="joint", seed=args.seed)
-    timings["2 parameters (joint)"] = par.time_s
-    table["2 parameters (joint)"] = par.r2_after
+    # The paper's per-DoF procedure, for comparison.
+    per = optimise_parameters(sim, g.synergies, c_rec, rate, mode="per_dof", max_evaluations=700)
+    timings["2 parameters (per DoF, paper)"] = per.seconds
+    table["2 parameters (per DoF, paper)"] = per.r2
+    par = optimise_parameters(sim, g.synergies, c_rec, rate, mode="joint")
+    timings["2 parameters (joint)"] = par.seconds
+    table["2 parameters (joint)"] = par.r2
+    print(f"stage 2 (joint): {par.status.value}, {par.n_evaluations} simulations; {par.message}")
     sim2 = sim.with_muscles(par.muscles)
     for method in ("horizon", "greedy"):
-        co = optimise_coefficients(sim2, g.synergies, c_rec, rate, method=method, seed=args.seed)
+        co = optimise_coefficients(sim2, g.synergies, c_rec, rate, method=method)
         key = f"3 coefficients ({method})"
-        timings[key] = co.time_s
-        table[key] = co.r2_after
+        timings[key] = co.seconds
+        table[key] = dict(co.r2)
         table[key]["corr C"] = float(np.mean(co.correlation.zero_lag))
-        table[key]["kept"] = "optimised" if co.improved else "recorded (worse)"
+        table[key]["kept"] = f"optimised, {co.status.value}" if co.improved else "recorded (worse)"
 
     dofs = sim.muscle_dofs
     print(

@@ -72,6 +72,8 @@ class MotionConfig:
     bones: dict[str, str] = field(default_factory=dict)
     scale: dict[str, float] = field(default_factory=dict)
     offset_deg: dict[str, float] = field(default_factory=dict)
+    # read on with muscle-driven DoF or template markers missing (warned, left at 0) instead of stopping
+    allow_missing: bool = False
 
 
 @dataclass
@@ -108,26 +110,50 @@ class TrialsConfig:
     names: list[str] = field(default_factory=list)
     replay: int = 0
     motion_offset_s: float = 0.0
+    # Stage 2 fits one parameter set to the ``calibrate`` windows (empty: the
+    # replayed one, as in the paper); the ``validate`` windows (empty: every
+    # window not calibrated) are simulated with those parameters and scored.
+    calibrate: list[int] = field(default_factory=list)
+    validate: list[int] = field(default_factory=list)
+    # which stages are scored on the validation windows ([] for none)
+    validate_stages: list[str] = field(default_factory=lambda: ["parameters", "coefficients"])
 
 
 @dataclass
 class SolverConfig:
-    """Which stages run, and the optimisers' settings (seconds, radians)."""
+    """Which stages run, and the optimisers' settings (seconds, radians).
+
+    The one definition of the solver's defaults: the stage functions'
+    keyword defaults, the command line and the Blender panel take theirs from
+    here (tests/test_config.py checks it).
+    """
 
     stages: list[str] = field(default_factory=lambda: list(STAGES))
     seed: int = 0
     timestep_s: float = 0.001
     parameter_mode: str = "joint"
-    parameter_evaluations: int = 2000
-    polish_iterations: int = 8
+    parameter_evaluations: int = 1500
+    parameter_iterations: int = 40
+    parameter_starts: int = 1
+    parameter_design: int = 32
+    parameter_ftol: float = 1e-3
+    passive_joints: bool = True
     max_torque_ratio: float = 4.0
+    search_timestep_s: float = 0.002
     coefficient_method: str = "horizon"
     knot_spacing_s: float = 0.1
-    regularisation: float = 1e-3
+    regularisation: float = 1e-4
     coefficient_iterations: int = 30
+    coefficient_ftol: float = 1e-3
     lookahead_s: float = 0.03
     tau_act_s: float = 0.05
     tau_ne_s: float = 0.001
+
+
+# Keys of older configs and what replaced them (a clear message instead of "unknown key").
+RENAMED_KEYS = {
+    "solve.polish_iterations": "the Levenberg-Marquardt stage 2 has no separate polish; use parameter_iterations",
+}
 
 
 @dataclass
@@ -166,6 +192,8 @@ SECTIONS = {
     "output": OutputConfig,
 }
 PATH_FIELDS = {("motion", "file"), ("emg", "file"), ("output", "dir")}
+# Tables read by their own modules, passed over here ([throw]: synergy_addon.throw.settings).
+EXTRA_TABLES = ("throw",)
 # The initial muscle parameters a [muscles.<name>] table may set (N, m).
 MUSCLE_FIELDS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length")
 
@@ -199,7 +227,7 @@ def loads_config(text: str, base_dir: str | Path = ".", source: str | Path | Non
         raise ConfigError(f"not valid TOML: {exc}", path=source) from None
     base = Path(base_dir).resolve()
     config = SolveConfig(source=None if source is None else Path(source))
-    _check_keys(raw, [*SECTIONS, "processing", "muscles"], "", source)
+    _check_keys(raw, [*SECTIONS, "processing", "muscles", *EXTRA_TABLES], "", source)
     for name, cls in SECTIONS.items():
         table = raw.get(name, {})
         if not isinstance(table, dict):
@@ -219,6 +247,8 @@ def _check_keys(table: dict, allowed, prefix: str, source) -> None:
     for key in table:
         if key not in allowed:
             where = f"{prefix}.{key}" if prefix else key
+            if where in RENAMED_KEYS:
+                raise ConfigError(f"'{where}' is no longer used: {RENAMED_KEYS[where]}", path=source, field=where)
             raise ConfigError(
                 f"unknown key '{where}'.{nearest(key, allowed)} Valid keys here: {', '.join(allowed)}.",
                 path=source,
@@ -315,7 +345,7 @@ def _coerce(value, default, f: dataclasses.Field, where: str, source):
                     )
                 out.append((float(w[0]), float(w[1])))
             return out
-        if f.name == "compare_n":
+        if f.name in ("compare_n", "calibrate", "validate"):
             if not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
                 raise bad("a list of integers")
             return list(value)
@@ -401,7 +431,74 @@ def _check_values(c: SolveConfig, source) -> None:
                 path=source,
                 field="synergies.compare_n",
             )
-    t = c.trials
+    _check_trial_lists(c.trials, source)
+    v = c.solve
+    for stage in v.stages:
+        _choice(stage, STAGES, "solve.stages", source)
+    if len(set(v.stages)) != len(v.stages):
+        raise ConfigError("a stage is listed twice", path=source, field="solve.stages")
+    if "coefficients" in v.stages and "parameters" not in v.stages:
+        raise ConfigError(
+            "the 'coefficients' stage starts from the optimised parameters; add 'parameters'",
+            path=source,
+            field="solve.stages",
+        )
+    if not 1e-4 <= v.timestep_s <= 0.01:
+        raise ConfigError(
+            f"must be between 0.0001 and 0.01 s, got {v.timestep_s}", path=source, field="solve.timestep_s"
+        )
+    _check_solver_numbers(v, source)
+    if v.seed < 0:
+        raise ConfigError("must be zero or positive", path=source, field="solve.seed")
+
+
+def _check_solver_numbers(v: SolverConfig, source) -> None:
+    """The optimisers' modes, budgets, tolerances and time constants in ``[solve]``."""
+    _choice(v.parameter_mode, PARAMETER_MODES, "solve.parameter_mode", source)
+    _choice(v.coefficient_method, COEFFICIENT_METHODS, "solve.coefficient_method", source)
+    if v.parameter_evaluations < 1:
+        raise ConfigError("must be at least 1", path=source, field="solve.parameter_evaluations")
+    if v.coefficient_iterations < 1:
+        raise ConfigError("must be at least 1", path=source, field="solve.coefficient_iterations")
+    for name in ("parameter_iterations", "parameter_starts"):
+        if getattr(v, name) < 1:
+            raise ConfigError("must be at least 1", path=source, field=f"solve.{name}")
+    if v.parameter_design < 0:
+        raise ConfigError("must be zero or positive", path=source, field="solve.parameter_design")
+    for name in ("parameter_ftol", "coefficient_ftol"):
+        if not 0.0 < getattr(v, name) < 1.0:
+            raise ConfigError(
+                f"must be a fraction between 0 and 1, got {getattr(v, name)}", path=source, field=f"solve.{name}"
+            )
+    if not v.timestep_s <= v.search_timestep_s <= 0.01:
+        raise ConfigError(
+            f"must be between timestep_s ({v.timestep_s} s) and 0.01 s, got {v.search_timestep_s}",
+            path=source,
+            field="solve.search_timestep_s",
+        )
+    for name in ("knot_spacing_s", "lookahead_s", "tau_act_s", "tau_ne_s"):
+        _positive(getattr(v, name), f"solve.{name}", source)
+    _positive(v.regularisation, "solve.regularisation", source, zero_ok=True)
+    if not 0.05 < v.max_torque_ratio <= 1000:
+        raise ConfigError(
+            f"must be between 0.05 and 1000 (times the literature peak torque), got {v.max_torque_ratio}",
+            path=source,
+            field="solve.max_torque_ratio",
+        )
+    if v.tau_ne_s >= v.tau_act_s:
+        raise ConfigError(
+            f"tau_ne_s ({v.tau_ne_s} s) must be shorter than tau_act_s ({v.tau_act_s} s)",
+            path=source,
+            field="solve.tau_ne_s",
+        )
+
+
+def _check_trial_lists(t: TrialsConfig, source) -> None:
+    """Windows, names and replay; ``calibrate`` and ``validate`` index existing windows (overlaps warned)."""
+    import warnings
+
+    from .errors import SynergyWarning
+
     for i, (a, b) in enumerate(t.windows):
         if a < 0 or b <= a:
             raise ConfigError(
@@ -420,46 +517,36 @@ def _check_values(c: SolveConfig, source) -> None:
             path=source,
             field="trials.replay",
         )
-    v = c.solve
-    for stage in v.stages:
-        _choice(stage, STAGES, "solve.stages", source)
-    if len(set(v.stages)) != len(v.stages):
-        raise ConfigError("a stage is listed twice", path=source, field="solve.stages")
-    if "coefficients" in v.stages and "parameters" not in v.stages:
-        raise ConfigError(
-            "the 'coefficients' stage starts from the optimised parameters; add 'parameters'",
-            path=source,
-            field="solve.stages",
+    for key in ("calibrate", "validate"):
+        values = getattr(t, key)
+        for i in values:
+            if not 0 <= i < n_trials:
+                raise ConfigError(
+                    f"{key} lists window {i}, but [trials] has {n_trials} window(s) (0-based: 0 to {n_trials - 1}); "
+                    "add the window to 'windows' or remove it from the list",
+                    path=source,
+                    field=f"trials.{key}",
+                )
+        if len(set(values)) != len(values):
+            raise ConfigError(f"a window is listed twice in {key}", path=source, field=f"trials.{key}")
+    both = sorted(set(t.calibrate) & set(t.validate))
+    if both:
+        warnings.warn(
+            f"{source or 'config'}: window(s) {', '.join(map(str, both))} are both calibrated and validated; "
+            "their validation r^2 is not independent of the fit",
+            SynergyWarning,
+            stacklevel=4,
         )
-    if not 1e-4 <= v.timestep_s <= 0.01:
-        raise ConfigError(
-            f"must be between 0.0001 and 0.01 s, got {v.timestep_s}", path=source, field="solve.timestep_s"
-        )
-    _choice(v.parameter_mode, PARAMETER_MODES, "solve.parameter_mode", source)
-    _choice(v.coefficient_method, COEFFICIENT_METHODS, "solve.coefficient_method", source)
-    if v.parameter_evaluations < 1:
-        raise ConfigError("must be at least 1", path=source, field="solve.parameter_evaluations")
-    if v.coefficient_iterations < 1:
-        raise ConfigError("must be at least 1", path=source, field="solve.coefficient_iterations")
-    if v.polish_iterations < 0:
-        raise ConfigError("must be zero or positive", path=source, field="solve.polish_iterations")
-    for name in ("knot_spacing_s", "lookahead_s", "tau_act_s", "tau_ne_s"):
-        _positive(getattr(v, name), f"solve.{name}", source)
-    _positive(v.regularisation, "solve.regularisation", source, zero_ok=True)
-    if not 0.05 < v.max_torque_ratio <= 1000:
-        raise ConfigError(
-            f"must be between 0.05 and 1000 (times the literature peak torque), got {v.max_torque_ratio}",
-            path=source,
-            field="solve.max_torque_ratio",
-        )
-    if v.tau_ne_s >= v.tau_act_s:
-        raise ConfigError(
-            f"tau_ne_s ({v.tau_ne_s} s) must be shorter than tau_act_s ({v.tau_act_s} s)",
-            path=source,
-            field="solve.tau_ne_s",
-        )
-    if v.seed < 0:
-        raise ConfigError("must be zero or positive", path=source, field="solve.seed")
+    for stage in t.validate_stages:
+        _choice(stage, ("parameters", "coefficients"), "trials.validate_stages", source)
+
+
+def calibration_windows(t: TrialsConfig) -> tuple[list[int], list[int]]:
+    """The calibrated and the validated window indices (defaults: the replayed one; all the others)."""
+    n_trials = max(len(t.windows), 1)
+    calibrate = list(t.calibrate) or [t.replay]
+    validate = list(t.validate) or [i for i in range(n_trials) if i not in calibrate]
+    return calibrate, validate
 
 
 def _check_processing(table: dict, source) -> dict[str, Any]:
@@ -486,7 +573,11 @@ def _check_processing(table: dict, source) -> dict[str, Any]:
         else:
             out[key] = _coerce(value, default, fields[key], where, source)
     try:
-        processing_settings(out)
+        processing_settings(out).validate()
+    except ConfigError as exc:
+        # name the file and the section, not only the setting
+        raise ConfigError(f"{exc.message} (section [processing])", path=source,
+                          field=f"processing.{exc.field}" if exc.field else "processing") from None  # fmt: skip
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"invalid processing settings: {exc}", path=source, field="processing") from None
     return out
@@ -670,5 +761,7 @@ def dump_config(config: SolveConfig, relative_to: str | Path | None = None) -> s
 
 def save_config(config: SolveConfig, path: str | Path) -> None:
     """Write ``config`` to ``path`` with paths relative to its folder."""
+    from .outputs import write_text_atomic
+
     path = Path(path)
-    path.write_text(dump_config(config, relative_to=path.resolve().parent), encoding="utf-8")
+    write_text_atomic(path, dump_config(config, relative_to=path.resolve().parent))

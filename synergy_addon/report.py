@@ -11,7 +11,12 @@ Contents of ``out_dir``:
   ``W``), ``parameters`` (muscle -> ``F_o``, ``l_mr``, ``r``, ``qr``: the
   optimised values, with ``initial`` and ``optimised`` tables beside),
   ``timings_s`` (stage -> seconds), ``cross_correlation`` (peak r and lag
-  per synergy), the trials, notes and the config;
+  per synergy), the trials, notes and the config; ``r2_validation`` (stage ->
+  DoF -> one r^2 per validation throw) with ``validation`` (the calibrated
+  and validated throws' labels and a min/median summary), ``stage_status``
+  (stage -> status "converged"/"budget"/"stalled"/"diverged", message,
+  simulations, seconds, cost per iteration) and ``joint_parameters`` (DoF ->
+  passive damping, stiffness, spring angle with their initial values);
 * ``q.csv``: time (s), the recorded q_d and each stage's q of the muscle DoF
   (degrees, as the column names say);
 * ``coefficients.csv``: C(t) before (recorded) and after stage 3;
@@ -31,15 +36,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .config import dump_config
-from .errors import InputError
+from .outputs import OutputFolder
 
 RESULTS_FORMAT = "synergy-control/results"
 RESULTS_VERSION = 1
@@ -102,6 +105,21 @@ def results_dict(result) -> dict[str, Any]:
                 "replay_window_s": list(result.replay_window_s),
                 "envelope_rate_hz": result.envelope_rate_hz,
             },
+            "r2_validation": result.r2_validation,
+            "validation": {
+                "calibrated": result.calibration_labels,
+                "validated": result.validation_labels,
+                "summary": validation_summary(result.r2_validation),
+            },
+            "stage_status": result.stage_status,
+            "joint_parameters": {
+                d: {
+                    **{k: float(v) for k, v in values.items()},
+                    "initial": dict(result.initial_joint_parameters.get(d, {})),
+                    "units": {"damping": "N m s/rad", "stiffness": "N m/rad", "spring_angle": "rad"},
+                }
+                for d, values in result.joint_parameters.items()
+            },
             "cross_correlation": xc,
             "comparisons": result.comparisons,
             "notes": result.notes,
@@ -113,6 +131,22 @@ def results_dict(result) -> dict[str, Any]:
             },
         }
     )
+
+
+def validation_summary(r2_validation: dict[str, dict[str, list[float]]]) -> dict[str, dict[str, dict]]:
+    """stage -> DoF -> {min, median, n} of the validation r^2 (NaN where a throw blew up)."""
+    out: dict[str, dict[str, dict]] = {}
+    for stage, per_dof in r2_validation.items():
+        out[stage] = {}
+        for d, values in per_dof.items():
+            v = np.asarray(values, dtype=float)
+            finite = v[np.isfinite(v)]
+            out[stage][d] = {
+                "min": float(v.min()) if v.size and finite.size == v.size else float("nan"),
+                "median": float(np.median(finite)) if finite.size else float("nan"),
+                "n": int(v.size),
+            }
+    return out
 
 
 def _csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None:
@@ -335,29 +369,25 @@ def write_figures(result, out: Path) -> list[str]:
 # ------------------------------------------------------------------------------ writing
 
 
+# What a solve writes, at most (CSVs, model, figures), for the free-space check, bytes.
+RESULT_BYTES = 32 * 1024**2
+
+
 def write_results(
     result, out_dir: str | os.PathLike, *, overwrite: bool | None = None, plots: bool | None = None
 ) -> Path:
     """Write the result files into ``out_dir`` atomically; returns the folder.
 
     An existing non-empty ``out_dir`` is replaced only with ``overwrite``
-    (default: the config's ``[output] overwrite``); otherwise an
-    :class:`InputError` says so before anything is written.
+    (default: the config's ``[output] overwrite``), and then only the files
+    this tool wrote there are replaced; otherwise an :class:`OutputError`
+    says so before anything is written.
     """
-    out = Path(out_dir).resolve()
     overwrite = result.config.output.overwrite if overwrite is None else overwrite
     plots = result.config.output.plots if plots is None else plots
-    if out.exists() and not out.is_dir():
-        raise InputError("the output path is a file; choose a folder", path=out)
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise InputError(
-            "the output folder exists and is not empty; choose another folder or allow overwriting "
-            "(--overwrite, or [output] overwrite = true)",
-            path=out,
-        )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
+    # files this tool wrote there before are replaced; any other file is left alone (outputs.OutputFolder)
+    with OutputFolder(out_dir, existing="replace" if overwrite else "refuse", need_bytes=RESULT_BYTES) as folder:
+        tmp = folder.tmp
         payload = results_dict(result)
         payload["files"] = []
         _write_csvs(result, tmp)
@@ -368,23 +398,7 @@ def write_results(
             payload["figures"] = write_figures(result, tmp)
         payload["files"] = sorted(p.name for p in tmp.iterdir()) + ["results.json"]
         (tmp / "results.json").write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
-            old.rmdir()
-            out.rename(old)
-            try:
-                tmp.rename(out)
-            except OSError:
-                old.rename(out)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+    return folder.path
 
 
 def r2_table(result) -> str:
@@ -408,4 +422,20 @@ def r2_table(result) -> str:
                 ref_txt = "" if stage not in ref_model else ("neg." if ref is None else f"{ref:.4f}")
                 label = f"{n} syn: {names.get(stage, stage).replace('after ', '')}"
                 lines.append(f"{label:<18}{d:<22}{r2.get(d, float('nan')):>9.4f}{ref_txt:>9}")
+    lines += _validation_lines(result, names)
     return "\n".join(lines)
+
+
+def _validation_lines(result, names: dict[str, str]) -> list[str]:
+    """Median and minimum r^2 over the validation throws, per stage and DoF, and each stage's status."""
+    validation = getattr(result, "r2_validation", {}) or {}
+    if not validation:
+        return []
+    n = len(getattr(result, "validation_labels", []))
+    lines = [f"validation on {n} throw(s) not calibrated (median / min):"]
+    for stage, row in validation_summary(validation).items():
+        for d, v in row.items():
+            lines.append(f"{names.get(stage, stage):<18}{d:<22}{v['median']:>9.4f}{v['min']:>9.4f}")
+    for stage, status in getattr(result, "stage_status", {}).items():
+        lines.append(f"{stage}: {status['status']} ({status['message']})")
+    return lines

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -32,24 +33,60 @@ def test_empty_file_gives_the_documented_defaults():
 
 
 def test_solver_defaults_are_the_stages_own():
-    """The config's optimiser defaults equal those of the stage functions (one source of truth)."""
+    """The stage functions' keyword defaults equal [solve]'s (one definition), for every option passed."""
     import inspect
 
-    from synergy_addon.adaptation import stages
+    from synergy_addon.adaptation import optimise_coefficients, optimise_parameters
+    from synergy_addon.pipeline import stage_options
 
-    c = default_config().solve
-    par = inspect.signature(stages.optimise_parameters).parameters
-    coef = inspect.signature(stages.optimise_coefficients).parameters
-    assert c.parameter_mode == par["mode"].default
-    assert c.parameter_evaluations == par["max_evaluations"].default
-    assert c.polish_iterations == par["polish_iterations"].default
-    assert c.max_torque_ratio == par["max_torque_ratio"].default
-    assert c.coefficient_method == coef["method"].default
-    assert c.knot_spacing_s == coef["knot_spacing_s"].default
-    assert c.regularisation == coef["regularisation"].default
-    assert c.coefficient_iterations == coef["max_iterations"].default
-    assert c.lookahead_s == coef["lookahead_s"].default
-    assert (c.tau_act_s, c.tau_ne_s) == (coef["tau_act"].default, coef["tau_ne"].default)
+    parameters, coefficients = stage_options(default_config().solve)
+    for function, options in ((optimise_parameters, parameters), (optimise_coefficients, coefficients)):
+        signature = inspect.signature(function).parameters
+        differ = {k: (v, signature[k].default) for k, v in options.items() if signature[k].default != v}
+        assert not differ, f"{function.__name__} defaults differ from SolverConfig: {differ}"
+    # negative control: a changed config value is seen as a difference
+    changed = default_config().solve
+    changed.parameter_evaluations += 1
+    assert (
+        stage_options(changed)[0]["max_evaluations"]
+        != inspect.signature(optimise_parameters).parameters["max_evaluations"].default
+    )
+
+
+def _panel_defaults() -> dict[str, object]:
+    """Property name -> its ``default=`` expression in operators/properties.py (read, not imported)."""
+    import ast
+
+    tree = ast.parse((Path(__file__).parents[1] / "operators" / "properties.py").read_text(encoding="utf-8"))
+    out = {}
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(node.annotation, ast.Call)
+        ):
+            for kw in node.annotation.keywords:
+                if kw.arg == "default":
+                    out[node.target.id] = kw.value
+    return out
+
+
+def test_the_blender_panel_takes_the_solver_defaults_from_the_config():
+    """A panel property named like a [solve] key defaults to SolverConfig()'s value."""
+    import ast
+
+    solver = default_config().solve
+    fields = {f.name for f in dataclasses.fields(solver)}
+    panel = {k: v for k, v in _panel_defaults().items() if k in fields}
+    assert panel, "the panel has no solver property (the check would hold by construction)"
+    for name, expr in panel.items():
+        if isinstance(expr, ast.Attribute) and isinstance(expr.value, ast.Name) and expr.value.id == "SOLVER":
+            assert expr.attr == name, f"panel property {name} defaults to SolverConfig.{expr.attr}"
+        else:
+            value = ast.literal_eval(expr)
+            assert value == getattr(solver, name), (
+                f"panel {name} = {value!r}, SolverConfig {getattr(solver, name)!r}"
+            )
 
 
 def _unusual_config(tmp_path: Path) -> SolveConfig:
@@ -298,3 +335,21 @@ def test_a_muscle_table_for_a_muscle_not_in_the_emg_map_is_refused(tmp_path):
     )
     with pytest.raises(ConfigError, match="Did you mean 'biceps'"):
         check_model_names(c, [], ["biceps"])
+
+
+def test_calibrate_and_validate_windows_default_and_are_checked(tmp_path):
+    from synergy_addon.config import calibration_windows
+    from synergy_addon.errors import SynergyWarning
+
+    windows = "windows = [[0.0, 1.0], [1.0, 2.0], [2.0, 3.0]]\n"
+    c = loads_config("[trials]\n" + windows + "replay = 1\n")
+    assert calibration_windows(c.trials) == ([1], [0, 2])
+    c = loads_config("[trials]\n" + windows + "calibrate = [0, 2]\nvalidate = [1]\n")
+    assert calibration_windows(c.trials) == ([0, 2], [1])
+    with pytest.raises(ConfigError, match="calibrate lists window 3, but \\[trials\\] has 3 window") as e:
+        loads_config("[trials]\n" + windows + "calibrate = [0, 3]\n")
+    assert e.value.field == "trials.calibrate"
+    with pytest.warns(SynergyWarning, match="window\\(s\\) 2 are both calibrated and validated"):
+        loads_config("[trials]\n" + windows + "calibrate = [0, 2]\nvalidate = [1, 2]\n")
+    with pytest.raises(ConfigError, match="no longer used"):
+        loads_config("[solve]\npolish_iterations = 8\n")

@@ -91,6 +91,16 @@ def test_length_range_is_explicit(character):
         assert lr[1] - lr[0] == pytest.approx(1.1 * m.optimal_fiber_length)
 
 
+def _at_pose(model, activation: float = 0.0):
+    """MjData after mj_forward at q = 0.4, qdot = -0.7 with the muscles at ``activation``."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = 0.4
+    d.qvel[:] = -0.7
+    d.ctrl[:6] = activation
+    mujoco.mj_forward(model, d)
+    return d
+
+
 def test_parameters_in_place_equal_rebuild(character):
     sk, ms, model, _ = character
     new = ms.with_parameters(
@@ -102,16 +112,25 @@ def test_parameters_in_place_equal_rebuild(character):
     edited = compile_model(build_mjcf(sk, ms))
     apply_muscle_parameters(edited, new)
     rebuilt = compile_model(build_mjcf(sk, new))
-    forces = []
-    for m in (edited, rebuilt):
-        d = mujoco.MjData(m)
-        d.qpos[:] = 0.4
-        d.qvel[:] = -0.7
-        d.ctrl[:6] = 0.5
-        mujoco.mj_forward(m, d)
-        forces.append(d.qfrc_actuator.copy())
+    forces = [_at_pose(m, activation=0.5).qfrc_actuator.copy() for m in (edited, rebuilt)]
     assert forces[0] == pytest.approx(forces[1], rel=1e-13, abs=1e-12)
     assert np.abs(forces[0]).max() > 1.0
+
+
+def test_passive_joints_in_place_equal_rebuild(character):
+    """Damping, stiffness and spring angle: written into the MJCF, or set in place, act the same."""
+    sk, ms, _, _ = character
+    passive = ms.with_passive([0.8, 0.3, 0.05], [4.0, 1.0, 0.2], [0.5, 1.2, -0.1])
+    edited = compile_model(build_mjcf(sk, ms))
+    apply_muscle_parameters(edited, passive)
+    rebuilt = compile_model(build_mjcf(sk, passive))
+    torques = [_at_pose(m).qfrc_passive.copy() for m in (edited, rebuilt)]
+    assert torques[0] == pytest.approx(torques[1], rel=1e-13, abs=1e-12)
+    dof = rebuilt.joint("elbow_flexion_r").dofadr[0]
+    # -d qdot - k (q - q_s) on the elbow: 0.3 * 0.7 - 1.0 * (0.4 - 1.2)
+    assert torques[1][dof] == pytest.approx(0.3 * 0.7 + 0.8, rel=1e-12)
+    # negative control: the literature character has none
+    assert _at_pose(compile_model(build_mjcf(sk, ms))).qfrc_passive[dof] == 0.0
 
 
 def test_written_file_loads_in_plain_mujoco(tmp_path, character):

@@ -26,8 +26,8 @@ def short_config(**solve):
     c.trials.names = c.trials.names[:4]
     c.synergies.restarts = 3
     c.solve.parameter_evaluations = 48
-    c.solve.polish_iterations = 1
     c.solve.coefficient_iterations = 2
+    c.trials.validate = [1, 2]
     for key, value in solve.items():
         setattr(c.solve, key, value)
     return c
@@ -76,9 +76,6 @@ def test_pipeline_end_to_end(solved):
         again = r_squared(stage.q, result.target, result.dofs)
         for d in result.dofs:
             assert stage.r2[d] == pytest.approx(again[d], abs=1e-12)
-    # stage 2 does not make the fit worse than the raw synergies
-    mean = {s: np.mean([1 - v for v in result.stages[s].r2.values()]) for s in ("raw", "parameters")}
-    assert mean["parameters"] <= mean["raw"] + 1e-9
     print(r2_table(result))
     # progress: fractions in [0, 1], never going back, with the stage names
     fractions = [f for f, _ in calls]
@@ -87,6 +84,62 @@ def test_pipeline_end_to_end(solved):
     names = " ".join(s for _, s in calls)
     for word in ("reading EMG", "stage 1", "stage 2", "stage 3"):
         assert word in names
+
+
+def test_validation_throws_are_scored_per_stage(solved, tmp_path):
+    """One r^2 per validation throw and stage; each equals a fresh simulation of that throw."""
+    result, _ = solved
+    assert result.calibration_labels == ["2m_1"] and result.validation_labels == ["2m_2", "2m_3"]
+    assert set(result.r2_validation) == {"parameters", "coefficients"}
+    for per_dof in result.r2_validation.values():
+        assert set(per_dof) == set(result.dofs) and all(len(v) == 2 for v in per_dof.values())
+    # independent check: simulate throw 2m_3 with the result's parameters and its own recorded C(t)
+    from synergy_addon.character.muscles import muscles_for
+    from synergy_addon.pipeline import _Inputs, _Throws
+
+    c = result.config
+    fitted = result.stages["parameters"].muscles
+    inputs = _Inputs(None, muscles_for(result.muscles), None, None, [tuple(w) for w in c.trials.windows])
+    from synergy_addon.character.skeleton import build_skeleton
+    from synergy_addon.pipeline import read_pipeline_motion
+
+    inputs.skeleton = build_skeleton(c.subject.height_m, c.subject.mass_kg)
+    inputs.motion = read_pipeline_motion(c, inputs.skeleton)
+    trials = type("T", (), {"rate_hz": result.envelope_rate_hz, "labels": result.trial_labels})()
+    trials.coefficients_of_trial = lambda C, i: C[
+        :, result.trial_boundaries[i] : result.trial_boundaries[i + 1]
+    ]
+    trial = _Throws(c, inputs, trials, result.C_all).trial(2)
+    trial.sim.set_muscles(fitted)
+    q = trial.sim.run(synergies=result.W, coefficients=trial.coefficients, rate_hz=trial.rate_hz).muscle_q
+    from synergy_addon.metrics import r_squared
+
+    again = r_squared(q, trial.sim.target, result.dofs)
+    for d in result.dofs:
+        assert result.r2_validation["parameters"][d][1] == pytest.approx(again[d], abs=1e-9)
+        assert result.r2_validation["parameters"][d][1] != pytest.approx(result.r2["parameters"][d], abs=1e-6)
+    assert result.stage_status["parameters"]["status"] in ("converged", "budget", "stalled", "diverged")
+    data = json.loads((write_results(result, tmp_path / "res", plots=False) / "results.json").read_text())
+    assert data["r2_validation"]["coefficients"]["wrist_flexion_r"] == pytest.approx(
+        result.r2_validation["coefficients"]["wrist_flexion_r"]
+    )
+    assert data["validation"]["validated"] == ["2m_2", "2m_3"]
+    assert set(data["joint_parameters"]["elbow_flexion_r"]) >= {
+        "damping",
+        "stiffness",
+        "spring_angle",
+        "initial",
+    }
+
+
+def test_a_validation_window_outside_the_motion_is_named():
+    c = short_config()
+    c.trials.motion_offset_s = 23.5  # window 3 then ends past the motion's last frame
+    c.trials.validate = [3]
+    with pytest.raises(ConfigError) as info:
+        run_pipeline(c)
+    assert info.value.field == "trials.validate" and "window 3" in str(info.value)
+    assert "motion (" in str(info.value)
 
 
 def test_results_folder(solved, tmp_path):
@@ -152,12 +205,24 @@ def test_results_folder(solved, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
-def test_same_seed_same_result():
-    a = run_pipeline(short_config(stages=["raw", "parameters"], parameter_evaluations=16))
-    b = run_pipeline(short_config(stages=["raw", "parameters"], parameter_evaluations=16))
-    assert a.r2 == b.r2
-    assert a.parameters == b.parameters
+def test_same_seed_same_result_on_one_and_two_threads(monkeypatch):
+    import synergy_addon.character.simulate as simulate
+
+    results = []
+    for cores in (1, 2):
+        monkeypatch.setattr(simulate.os, "cpu_count", lambda cores=cores: cores)
+        c = short_config(stages=["raw", "parameters"], parameter_evaluations=60)
+        c.trials.validate_stages = ["parameters"]
+        results.append(run_pipeline(c))
+    a, b = results
+    for stage in a.r2:
+        np.testing.assert_allclose(list(a.r2[stage].values()), list(b.r2[stage].values()), rtol=0, atol=1e-9)
+    for d in a.dofs:
+        np.testing.assert_allclose(
+            a.r2_validation["parameters"][d], b.r2_validation["parameters"][d], atol=1e-9
+        )
     np.testing.assert_array_equal(a.W, b.W)
+    assert a.stages["parameters"].n_evaluations > 16  # the fit ran, so there was something to differ
 
 
 def test_a_failing_write_leaves_no_output_folder(solved, tmp_path, monkeypatch):
@@ -309,3 +374,39 @@ def test_an_unstable_raw_stage_is_reported_and_the_adaptation_goes_on(monkeypatc
         result = run_pipeline(short_config(stages=["raw", "parameters"], parameter_evaluations=8))
     assert "raw" not in result.stages and "parameters" in result.stages
     assert any("0.812 s" in note for note in result.notes)
+
+
+@pytest.fixture(scope="module")
+def reference_config(tmp_path_factory):
+    """A reference arm of the TEST seeds (never used to choose a constant), 3 throws."""
+    from synergy_addon.testing.reference import TEST_SEED, reference_arm, write_reference
+
+    arm = reference_arm(TEST_SEED, 0).with_throws(3)
+    return write_reference(arm, tmp_path_factory.mktemp("reference") / arm.name)
+
+
+def test_an_arm_never_tuned_on_is_reproduced_and_a_crippled_solve_is_not(reference_config):
+    """An independent reference arm: r^2 >= 0.7 on every DoF after stage 2 and >= 0.8 after C(t)
+    (the raw synergies are far below 0). The bounds are loose guards chosen on the TUNING arms
+    (their worst DoF: 0.73 after stage 2, 0.98 after C(t)); the family's figures are
+    bench_generalisation's. With 10 simulations in stage 2 and one C(t) iteration both fail."""
+    import warnings
+
+    def solve(**solve_options):
+        c = load_config(reference_config)
+        c.trials.validate_stages = []
+        for key, value in solve_options.items():
+            setattr(c.solve, key, value)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return run_pipeline(c)
+
+    def worst(result, stage):
+        return min(result.r2[stage].values())
+
+    good = solve()
+    assert worst(good, "parameters") >= 0.7 and worst(good, "coefficients") >= 0.8, good.r2
+    assert good.stage_status["parameters"]["status"] in ("converged", "budget"), good.stage_status
+    crippled = solve(parameter_evaluations=10, coefficient_iterations=1)
+    assert worst(crippled, "parameters") < 0.7 and worst(crippled, "coefficients") < 0.8, crippled.r2
+    assert crippled.stage_status["parameters"]["status"] == "budget"

@@ -9,6 +9,9 @@ Model layout (names are the skeleton's):
 * one fixed tendon per muscle, ``<fixed>`` with coefficient ``-r`` on its
   DoF, so the tendon length is ``-r q`` and its velocity ``-r qdot`` (eqs 12,
   13 up to a constant folded into the length range);
+* the muscle-driven joints carry the passive ``damping``, ``stiffness`` and
+  ``springref`` of :class:`~.muscles.JointPassive` (zero for the literature
+  character; stage 2 calibrates them);
 * one actuator per muscle, named like the muscle, MuJoCo's muscle gain and
   bias with ``dyntype="none"``: the control *is* the activation a(t). Its
   ``lengthrange`` is written explicitly so that MuJoCo's normalised length
@@ -165,9 +168,16 @@ def build_mjcf(
             dof = dof_by_name[name]
             kind = "slide" if dof.type == "translation" else "hinge"
             limited = "true" if name in muscle_dofs else "false"
+            passive = muscles.joint(name) if name in muscle_dofs else None
+            spring = (
+                f'stiffness="{_f(passive.stiffness)}" springref="{_f(passive.spring_angle)}" '
+                if passive is not None
+                else ""
+            )
             lines.append(
                 f'{pad}  <joint name={quoteattr(name)} type="{kind}" axis="{_v(dof.axis)}" '
-                f'range="{_v(dof.range_rad)}" limited="{limited}" armature="0" damping="0"/>'
+                f'range="{_v(dof.range_rad)}" limited="{limited}" armature="0" '
+                f'damping="{_f(passive.damping if passive is not None else 0.0)}" {spring}/>'
             )
         tip = np.asarray(seg.tip)
         if np.linalg.norm(tip) > 1e-6:
@@ -275,11 +285,20 @@ def write_mjcf(
 
 
 def apply_muscle_parameters(model, muscles: MuscleSet) -> None:
-    """Change a compiled model's muscles in place (F_o, l_mr, r, qr): no recompilation.
+    """Change a compiled model's muscles in place (F_o, l_mr, r, qr, passive joints): no recompilation.
 
     The muscles must be the ones the model was built with (same names, DoF).
     """
     import mujoco
+
+    for d in muscles.dofs:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, d)
+        if jid < 0:
+            raise InputError(f"the model has no joint '{d}'; rebuild it with this muscle table")
+        p = muscles.joint(d)
+        model.dof_damping[model.jnt_dofadr[jid]] = p.damping
+        model.jnt_stiffness[jid] = p.stiffness
+        model.qpos_spring[model.jnt_qposadr[jid]] = p.spring_angle
 
     for m in muscles.muscles:
         aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, m.name)

@@ -28,8 +28,11 @@ Public API:
 
 * :class:`Muscle` (name, dof, max_isometric_force, optimal_fiber_length,
   tendon_slack_length, moment_arm, rest_length, rest_angle)
-* :class:`MuscleSet` (muscles + curve constants; ``names``, ``dofs``,
-  ``on(dof)``, ``with_parameters(...)``, ``parameter_vector()``)
+* :class:`JointPassive` (dof, damping, stiffness, spring_angle): the passive
+  viscoelasticity of a muscle-driven joint (ligaments, capsule, the muscles'
+  own passive damping), MuJoCo's joint ``damping``, ``stiffness`` and ``springref``
+* :class:`MuscleSet` (muscles, passive joints + curve constants; ``names``, ``dofs``,
+  ``on(dof)``, ``with_parameters(...)``, ``with_passive(...)``, ``passive_table()``)
 * :func:`paper_arm_muscles()` (6 units on 3 DoF), :func:`muscles_for(names)`
   (any subset, e.g. 4 on 2 for an arm-lifting recording)
 * :func:`fiber_length`, :func:`fiber_velocity`, :func:`hill_force`,
@@ -151,8 +154,26 @@ class Muscle:
 
 
 @dataclass(frozen=True)
+class JointPassive:
+    """Passive torque of a muscle-driven joint: ``-damping qdot - stiffness (q - spring_angle)``.
+
+    Units: damping N m s/rad, stiffness N m/rad, spring_angle rad. The
+    literature character has none (all zero); stage 2 calibrates them.
+    """
+
+    dof: str
+    damping: float = 0.0
+    stiffness: float = 0.0
+    spring_angle: float = 0.0
+
+
+@dataclass(frozen=True)
 class MuscleSet:
-    """The musculotendon units of a character and the Hill curve constants."""
+    """The musculotendon units of a character, its passive joints and the Hill curve constants.
+
+    ``passive`` holds at most one :class:`JointPassive` per muscle-driven DoF;
+    a DoF without one has no passive torque.
+    """
 
     muscles: tuple[Muscle, ...]
     lmin: float = 0.5
@@ -164,6 +185,7 @@ class MuscleSet:
     tau_act: float = 0.050
     tau_deact: float = 0.050
     notes: tuple[str, ...] = field(default=())
+    passive: tuple[JointPassive, ...] = field(default=())
 
     @property
     def names(self) -> list[str]:
@@ -199,6 +221,34 @@ class MuscleSet:
             }
             for m in self.muscles
         }
+
+    def joint(self, dof: str) -> JointPassive:
+        """The passive properties of ``dof`` (zero when none are set)."""
+        for p in self.passive:
+            if p.dof == dof:
+                return p
+        return JointPassive(dof)
+
+    def passive_table(self) -> dict[str, dict[str, float]]:
+        """DoF -> {damping, stiffness, spring_angle} (N m s/rad, N m/rad, rad)."""
+        out = {}
+        for d in self.dofs:
+            p = self.joint(d)
+            out[d] = {"damping": p.damping, "stiffness": p.stiffness, "spring_angle": p.spring_angle}
+        return out
+
+    def with_passive(
+        self,
+        damping: Sequence[float],
+        stiffness: Sequence[float],
+        spring_angle: Sequence[float],
+    ) -> MuscleSet:
+        """A copy with passive joint properties, one value per DoF of :attr:`dofs`."""
+        joints = tuple(
+            JointPassive(d, float(damping[k]), float(stiffness[k]), float(spring_angle[k]))
+            for k, d in enumerate(self.dofs)
+        )
+        return replace(self, passive=joints)
 
     def with_parameters(
         self,

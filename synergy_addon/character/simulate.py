@@ -307,6 +307,10 @@ class Simulator:
         mujoco.mj_getState(self.model, data, self._initial_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self._rollout = None
         self._warned: list[str] = []
+        # Every rollout starts the constraint solver (joint limits) from the same
+        # warm start: otherwise it starts from whatever the thread's MjData last
+        # held, and the result depends on the run's history and thread count.
+        self._warmstart = np.zeros((1, self.model.nv))
 
     # ---- set-up -------------------------------------------------------------------------
 
@@ -429,7 +433,7 @@ class Simulator:
                 for w in d.warning:
                     w.number = 0
             states, _ = self._rollout_obj().rollout(
-                models, self._datas, np.ascontiguousarray(state0), control
+                models, self._datas, np.ascontiguousarray(state0), control, initial_warmstart=self._warmstart
             )
             self._warned = sorted(
                 {
@@ -455,7 +459,9 @@ class Simulator:
         control[:, :, :nm] = np.swapaxes(muscle_ctrl, 1, 2)
         control[:, :, nm:] = self._drive_ctrl[None, start_step : start_step + n]
         state0 = np.ascontiguousarray(np.broadcast_to(state, (b, state.size)))
-        states, _ = self._rollout_obj().rollout(self.model, self._datas, state0, control)
+        states, _ = self._rollout_obj().rollout(
+            self.model, self._datas, state0, control, initial_warmstart=self._warmstart
+        )
         return states
 
     @property

@@ -29,16 +29,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def solve(config, out: Path, *, overwrite: bool = False, plots: bool = True, stream=None):
     """Run and write one solve with a terminal progress bar; returns (result, folder)."""
+    from ..outputs import check_existing, reserve
     from ..pipeline import run_pipeline
     from ..progress import TerminalProgress
-    from ..report import write_results
+    from ..report import RESULT_BYTES, write_results
 
-    bar = TerminalProgress(stream=stream)
-    try:
-        result = run_pipeline(config, progress=bar)
-    finally:
-        bar.close()
-    folder = write_results(result, out, overwrite=overwrite or config.output.overwrite, plots=plots)
+    overwrite = overwrite or config.output.overwrite
+    # the folder is checked (writable, free space, not someone else's) and locked before the work
+    with reserve(out, need_bytes=RESULT_BYTES):
+        check_existing(out, "replace" if overwrite else "refuse")
+        bar = TerminalProgress(stream=stream)
+        try:
+            result = run_pipeline(config, progress=bar)
+        finally:
+            bar.close()
+        folder = write_results(result, out, overwrite=overwrite, plots=plots)
     return result, folder
 
 
