@@ -23,7 +23,9 @@ fi
 stamp="$VENV/.installed-$(sha1sum pyproject.toml | cut -c1-12)"
 if [ ! -f "$stamp" ]; then
   "$VENV/bin/python" -m pip install --quiet --upgrade "pip>=25.1"
-  # --group needs pip 25.1 or newer (PEP 735 dependency groups)
+  # --group needs pip 25.1 or newer (PEP 735 dependency groups). Only the group:
+  # the solver itself runs from the tree here (python -m synergy_addon); the
+  # installable package is `pip install .` or tools/build_wheel.sh.
   "$VENV/bin/python" -m pip install --quiet --group dev
   rm -f "$VENV"/.installed-*
   touch "$stamp"
