@@ -8,9 +8,9 @@ point to them).
 
 import bpy
 
-from . import jobs_ops, properties, recording, solve, synergies
+from . import apply, jobs_ops, presets, properties, recording, solve, synergies, throw
 
-_MODULES = (properties, jobs_ops, recording, synergies, solve)
+_MODULES = (properties, jobs_ops, recording, presets, synergies, solve, apply, throw)
 CLASSES: tuple = tuple(cls for module in _MODULES for cls in module.CLASSES)
 _MENUS = ((bpy.types.TOPBAR_MT_file_import, recording.menu_import),)
 

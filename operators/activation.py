@@ -30,6 +30,7 @@ from .properties import COLORMAPS
 
 COLOR_ATTRIBUTE = "synergy_activation"
 MASK_PREFIX = "synergy_mask:"
+ACTIVATION_PREFIX = "activation:"
 MODIFIER = "SynergyActivation"
 MATERIAL = "SynergyActivation"
 
@@ -114,6 +115,16 @@ def _node_group(name: str, muscles: list[str], colormap_name: str):
         else:
             links.new(total, acc.inputs[2])
         total = acc.outputs[0]
+    # each muscle's activation as a point attribute of its own, for shaders and Geometry Nodes
+    geometry = group_in.outputs["Geometry"]
+    for i, muscle in enumerate(muscles):
+        own = nodes.new("GeometryNodeStoreNamedAttribute")
+        own.data_type, own.domain = "FLOAT", "POINT"
+        own.inputs["Name"].default_value = ACTIVATION_PREFIX + muscle
+        own.location = (100 + 40 * i, 300 + 60 * i)
+        links.new(geometry, own.inputs["Geometry"])
+        links.new(group_in.outputs[sockets[muscle].identifier], own.inputs["Value"])
+        geometry = own.outputs["Geometry"]
     ramp = nodes.new("ShaderNodeValToRGB")
     ramp.location = (400, 0)
     set_ramp(ramp.color_ramp, colormap_name)
@@ -123,7 +134,7 @@ def _node_group(name: str, muscles: list[str], colormap_name: str):
     store.data_type, store.domain = "FLOAT_COLOR", "POINT"
     store.inputs["Name"].default_value = COLOR_ATTRIBUTE
     store.location = (650, 0)
-    links.new(group_in.outputs["Geometry"], store.inputs["Geometry"])
+    links.new(geometry, store.inputs["Geometry"])
     links.new(ramp.outputs["Color"], store.inputs["Value"])
     links.new(store.outputs["Geometry"], group_out.inputs["Geometry"])
     return ng, {m: s.identifier for m, s in sockets.items()}
@@ -217,6 +228,29 @@ def show(mesh_obj, visible: bool) -> None:
         slot.link = "OBJECT" if visible else "DATA"
         if visible:
             slot.material = mat
+
+
+def refresh(mesh_obj, visible: bool, colormap_name: str) -> bool:
+    """Show or hide the colours and put ``colormap_name`` into the Color Ramp; False without a set-up mesh."""
+    legend_image(colormap_name)
+    if mesh_obj is None or MODIFIER not in mesh_obj.modifiers:
+        return False
+    # the body and the muscle spindles show the same colours
+    for obj in [mesh_obj] + [o for o in bpy.data.objects if "synergy_muscle" in o]:
+        if MODIFIER not in obj.modifiers:
+            continue
+        show(obj, visible)
+        group = obj.modifiers[MODIFIER].node_group
+        for node in group.nodes if group is not None else ():
+            if node.bl_idname == "ShaderNodeValToRGB":
+                set_ramp(node.color_ramp, colormap_name)
+    from .body import set_body_opacity
+
+    if visible and mesh_obj.get("synergy_muscles") and mesh_obj.name in bpy.data.objects:
+        scene_settings = getattr(bpy.context.scene, "synergy", None)
+        if scene_settings is not None and scene_settings.body_mesh == mesh_obj:
+            set_body_opacity(mesh_obj, scene_settings.body_opacity)
+    return True
 
 
 def socket_identifiers(mesh_obj) -> dict[str, str]:

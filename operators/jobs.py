@@ -30,6 +30,9 @@ import bpy
 
 from ..synergy_addon.errors import Cancelled, SynergyError
 from ..synergy_addon.progress import CancelToken
+from .safety import error_sentence, refuse, set_message, transaction
+
+__all__ = ["Job", "JobOperator", "Message", "active_job", "cancel_active", "error_sentence"]
 
 Work = Callable[[Callable[[float, str], None], CancelToken], Any]
 
@@ -159,13 +162,6 @@ def _set_job_state(context, job: Job | None) -> None:
         state.running, state.progress, state.stage, state.operator = True, job.fraction, job.stage, job.name
 
 
-def error_sentence(exc: BaseException) -> str:
-    """What the user reads for a failure: the solver's sentence, or the type and message."""
-    if isinstance(exc, SynergyError):
-        return str(exc)
-    return f"unexpected {type(exc).__name__}: {exc} (please report this with the console output)"
-
-
 class JobOperator:
     """Mixin for operators whose work is long.
 
@@ -188,32 +184,39 @@ class JobOperator:
         raise NotImplementedError
 
     def _finish(self, context, job: Job) -> set[str]:
-        """Report and apply; the one place both paths end (main thread)."""
+        """Report and apply; the one place both paths end (main thread).
+
+        ``apply`` runs in a :func:`~.safety.transaction`: if it fails, the scene
+        is put back as it was and the failure is one report sentence.
+        """
         for text in job.warnings:
             self.report({"WARNING"}, text)
         if job.error is not None:
             if job.cancelled:
-                self.report({"WARNING"}, f"{self.job_name}: cancelled; the scene is unchanged")
-            else:
-                if not isinstance(job.error, SynergyError):
-                    print(getattr(job.error, "traceback_text", ""))
-                self.report({"ERROR"}, error_sentence(job.error))
-            return {"CANCELLED"}
+                return refuse(self, context, f"{self.job_name}: cancelled; the scene is unchanged", "WARNING")
+            if not isinstance(job.error, SynergyError):
+                print(getattr(job.error, "traceback_text", ""))
+            return refuse(self, context, error_sentence(job.error))
         try:
-            self.apply(context, job.result)
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+            with transaction(getattr(context, "scene", None)):
+                self.apply(context, job.result)
+        except Exception as exc:  # the scene is back as it was; the user reads one sentence
+            if not isinstance(exc, SynergyError):
+                traceback.print_exc()
+            return refuse(self, context, error_sentence(exc))
         return {"FINISHED"}
 
     def _prepare_or_report(self, context) -> Work | None:
+        set_message(context, "")
         if _active is not None and not _active.done:
-            self.report({"ERROR"}, f"'{_active.name}' is still running; wait for it or press Cancel")
+            refuse(self, context, f"'{_active.name}' is still running; wait for it or press Cancel")
             return None
         try:
             return self.prepare(context)
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
+        except Exception as exc:  # bad settings: one sentence, nothing started
+            if not isinstance(exc, SynergyError):
+                traceback.print_exc()
+            refuse(self, context, error_sentence(exc))
             return None
 
     def execute(self, context) -> set[str]:

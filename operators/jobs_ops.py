@@ -5,6 +5,7 @@ from __future__ import annotations
 import bpy
 
 from . import jobs
+from .safety import job_running, require
 
 
 class SYNERGY_OT_cancel_job(bpy.types.Operator):
@@ -12,6 +13,10 @@ class SYNERGY_OT_cancel_job(bpy.types.Operator):
 
     bl_idname = "synergy.cancel_job"
     bl_label = "Cancel"
+
+    @classmethod
+    def poll(cls, context):
+        return require(cls, job_running(), "nothing is running")
 
     def execute(self, context):
         if not jobs.cancel_active():

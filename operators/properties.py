@@ -8,6 +8,8 @@ results) are stored by :mod:`.store` as ID properties of the scene.
 
 from __future__ import annotations
 
+import os
+
 import bpy
 from bpy.props import (
     BoolProperty,
@@ -25,14 +27,96 @@ from bpy.props import (
 COLORMAPS = {
     "HEAT": ((0.0, (0.05, 0.05, 0.35, 1.0)), (0.5, (0.9, 0.75, 0.05, 1.0)), (1.0, (0.9, 0.02, 0.02, 1.0))),
     "GREY_RED": ((0.0, (0.6, 0.6, 0.6, 1.0)), (1.0, (0.85, 0.0, 0.0, 1.0))),
+    # the demo's previews: 0 is the dull grey of the inactive body, so any activation stands out
+    "DEMO": (
+        (0.0, (0.16, 0.17, 0.21, 1.0)),
+        (0.15, (0.20, 0.04, 0.32, 1.0)),
+        (0.4, (0.75, 0.03, 0.06, 1.0)),
+        (0.7, (1.0, 0.30, 0.0, 1.0)),
+        (1.0, (1.0, 0.85, 0.08, 1.0)),
+    ),
 }
+
+
+def _defaults():
+    """The solver's own defaults (``synergy_addon.config``, the single definition).
+
+    The panels start from these, so a scene solved with untouched panels
+    runs what ``python -m synergy_addon solve`` runs with a default config.
+    """
+    from ..synergy_addon.config import SolverConfig, SubjectConfig, SynergiesConfig
+    from ..synergy_addon.synergies.emg import ProcessingSettings
+
+    return SolverConfig(), SubjectConfig(), SynergiesConfig(), ProcessingSettings()
+
+
+SOLVER, SUBJECT, SYNERGIES, PROCESSING = _defaults()
+
+# Dynamic enum items must stay referenced while Blender shows them.
+_ITEMS_CACHE: dict[str, list] = {}
+NO_ITEM = "NONE"
+
+
+def _stored_meta(scene, key: str) -> dict:
+    from . import store
+
+    return store.meta(scene, key)
+
+
+def _stage_items(self, context):
+    stages = _stored_meta(self.id_data, "results").get("stages", [])
+    labels = {"raw": "Raw synergies", "parameters": "After parameters", "coefficients": "After C(t)"}
+    # the last (most refined) stage first: it is the default when nothing was chosen
+    items = [(st, labels.get(st, st), f"Key the result of the '{st}' stage") for st in reversed(stages)]
+    _ITEMS_CACHE["stages"] = items or [(NO_ITEM, "(no results)", "Run the solve first")]
+    return _ITEMS_CACHE["stages"]
+
+
+def _window_items(self, context):
+    items = [
+        (str(i), w.name or f"trial {i + 1}", f"Replay trial {i + 1} ({w.start_s:.2f} to {w.stop_s:.2f} s)")
+        for i, w in enumerate(self.windows)
+    ]
+    _ITEMS_CACHE["windows"] = items or [(NO_ITEM, "(no trial windows)", "Add a trial window first")]
+    return _ITEMS_CACHE["windows"]
+
+
+def _event_items(self, context):
+    labels = []
+    for label, _t, _ctx in _stored_meta(self.id_data, "recording").get("events", []):
+        if label not in labels:
+            labels.append(label)
+    items = [(lab, lab, f"The recording's '{lab}' events") for lab in labels]
+    _ITEMS_CACHE[f"events{id(self)}"] = items or [(NO_ITEM, "(no events)", "The recording has no events")]
+    return _ITEMS_CACHE[f"events{id(self)}"]
+
+
+def _show_update(self, context) -> None:
+    """Live update of the activation display and its colour map (no separate refresh)."""
+    from . import activation
+
+    activation.refresh(self.body_mesh, self.show_activation, self.colormap)
+
+
+def _opacity_update(self, context) -> None:
+    from .body import set_body_opacity
+
+    set_body_opacity(self.body_mesh, self.body_opacity)
+
+
+class SYNERGY_PG_name(bpy.types.PropertyGroup):
+    """One entry of a picker list (model muscle names)."""
 
 
 class SYNERGY_PG_channel(bpy.types.PropertyGroup):
     """One EMG channel of the recording and the model muscle it stands for."""
 
-    # ``name`` (inherited) is the channel label in the file.
-    muscle: StringProperty(name="Muscle", description="Model muscle this channel records")
+    # ``name`` (inherited) is the channel label in the file; renaming it here
+    # names the muscle in the synergies (W rows) when no model muscle is picked.
+    muscle: StringProperty(
+        name="Muscle",
+        description="Model muscle this channel records (pick from the list; empty: the channel's own name)",
+    )
     use: BoolProperty(name="Use", default=True, description="Use this channel in the extraction")
     unit: StringProperty(name="Unit", description="Unit of the channel in the file")
 
@@ -41,8 +125,10 @@ class SYNERGY_PG_dof(bpy.types.PropertyGroup):
     """One bone of the motion and the model degree of freedom it drives."""
 
     # ``name`` (inherited) is the model DoF.
-    bone: StringProperty(name="Bone", description="Bone of the armature carrying this DoF")
-    use: BoolProperty(name="Use", default=True)
+    bone: StringProperty(
+        name="Bone", description="Bone of the armature carrying this DoF (pick from the list)"
+    )
+    use: BoolProperty(name="Use", default=True, description="Read this DoF from the bone")
 
 
 class SYNERGY_PG_window(bpy.types.PropertyGroup):
@@ -55,27 +141,50 @@ class SYNERGY_PG_window(bpy.types.PropertyGroup):
 class SYNERGY_PG_muscle(bpy.types.PropertyGroup):
     """Hill-model parameters of one muscle, initial and optimised."""
 
-    max_isometric_force: FloatProperty(name="F max (N)", min=0.0, description="Maximum isometric force (N)")
+    max_isometric_force: FloatProperty(
+        name="F max (N)", min=0.0, description="Maximum isometric force the solve starts from (N)"
+    )
     optimal_fiber_length: FloatProperty(
-        name="L opt (m)", min=0.0, precision=4, description="Optimal fibre length (m)"
+        name="L opt (m)", min=0.0, precision=4, description="Optimal fibre length the solve starts from (m)"
     )
     tendon_slack_length: FloatProperty(
         name="L slack (m)", min=0.0, precision=4, description="Tendon slack length (m)"
     )
-    max_isometric_force_opt: FloatProperty(name="F max opt (N)", min=0.0)
-    optimal_fiber_length_opt: FloatProperty(name="L opt opt (m)", min=0.0, precision=4)
-    tendon_slack_length_opt: FloatProperty(name="L slack opt (m)", min=0.0, precision=4)
-    optimised: BoolProperty(name="Optimised", default=False)
+    max_isometric_force_opt: FloatProperty(
+        name="F max opt (N)", min=0.0, description="Maximum isometric force after the parameter stage (N)"
+    )
+    optimal_fiber_length_opt: FloatProperty(
+        name="L opt opt (m)",
+        min=0.0,
+        precision=4,
+        description="Optimal fibre length after the parameter stage (m)",
+    )
+    tendon_slack_length_opt: FloatProperty(
+        name="L slack opt (m)", min=0.0, precision=4, description="Tendon slack length after the solve (m)"
+    )
+    optimised: BoolProperty(name="Optimised", default=False, description="A solve has optimised this muscle")
 
 
 class SYNERGY_PG_r2(bpy.types.PropertyGroup):
-    """r^2 of one DoF after one stage, beside the paper's value."""
+    """r^2 of one DoF after one stage, beside the paper's value and the validation throws'."""
 
     # ``name`` (inherited) is the DoF.
-    stage: StringProperty(name="Stage")
-    r2: FloatProperty(name="r^2", precision=3)
+    stage: StringProperty(name="Stage", description="Solver stage of this row")
+    r2: FloatProperty(name="r^2", precision=3, description="r^2 of the replayed throw against the recording")
     paper_r2: FloatProperty(
-        name="Paper r^2", precision=3, default=-1.0, description="-1 where the paper gives none"
+        name="Paper r^2",
+        precision=3,
+        default=-1.0,
+        description="The paper's value (-1 where the paper gives none)",
+    )
+    validation_median: FloatProperty(
+        name="Validation r^2",
+        precision=3,
+        default=float("nan"),
+        description="Median r^2 over the validation throws (throws not used for fitting; NaN: none)",
+    )
+    n_validation: IntProperty(
+        name="Validation throws", default=0, min=0, description="Number of validation throws"
     )
 
 
@@ -112,37 +221,106 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     """Everything a solve needs that the user edits; saved with the scene."""
 
     # Recording
-    emg_path: StringProperty(name="EMG file", subtype="FILE_PATH")
-    motion_path: StringProperty(name="Motion file", subtype="FILE_PATH")
-    channels: CollectionProperty(type=SYNERGY_PG_channel)
-    channel_index: IntProperty(default=0)
-    dofs: CollectionProperty(type=SYNERGY_PG_dof)
-    dof_index: IntProperty(default=0)
-    windows: CollectionProperty(type=SYNERGY_PG_window)
-    window_index: IntProperty(default=0)
+    emg_path: StringProperty(name="EMG file", subtype="FILE_PATH", description="The imported raw EMG file")
+    motion_path: StringProperty(
+        name="Motion file", subtype="FILE_PATH", description="The imported motion (BVH or FBX)"
+    )
+    channels: CollectionProperty(type=SYNERGY_PG_channel, description="EMG channels of the recording")
+    channel_index: IntProperty(default=0, description="Selected EMG channel")
+    muscle_names: CollectionProperty(
+        type=SYNERGY_PG_name, description="Model muscles the channel picker offers"
+    )
+    dofs: CollectionProperty(type=SYNERGY_PG_dof, description="Model DoF and the bones that carry them")
+    dof_index: IntProperty(default=0, description="Selected DoF")
+    windows: CollectionProperty(type=SYNERGY_PG_window, description="Trial windows (seconds)")
+    window_index: IntProperty(default=0, description="Selected trial window")
+    replay_window: EnumProperty(
+        name="Replayed throw",
+        items=_window_items,
+        description="The trial whose coefficients drive the character (the others are validated)",
+    )
+    event_start: EnumProperty(
+        name="From event", items=_event_items, description="Event that starts each trial window"
+    )
+    event_end: EnumProperty(
+        name="To event",
+        items=_event_items,
+        description="Event that ends each trial window (the same as the start: from one to the next)",
+    )
 
     # Processing (paper, Appendix A)
-    band_low_hz: FloatProperty(name="Band-pass low (Hz)", default=10.0, min=0.0)
-    band_high_hz: FloatProperty(name="Band-pass high (Hz)", default=450.0, min=0.0)
-    lowpass_hz: FloatProperty(name="Low-pass (Hz)", default=6.0, min=0.01)
-    resample_hz: FloatProperty(name="Resample (Hz)", default=100.0, min=1.0)
+    band_low_hz: FloatProperty(
+        name="Band-pass low (Hz)",
+        default=PROCESSING.band_low_hz,
+        min=0.0,
+        description="Lower edge of the band-pass (Hz)",
+    )
+    band_high_hz: FloatProperty(
+        name="Band-pass high (Hz)",
+        default=PROCESSING.band_high_hz,
+        min=0.0,
+        description="Upper edge of the band-pass (Hz)",
+    )
+    lowpass_hz: FloatProperty(
+        name="Low-pass (Hz)",
+        default=PROCESSING.lowpass_hz,
+        min=0.01,
+        description="Cut-off of the envelope's low-pass (Hz)",
+    )
+    resample_hz: FloatProperty(
+        name="Resample (Hz)",
+        default=PROCESSING.target_rate_hz or 100.0,
+        min=1.0,
+        description="Rate of the envelopes, the motion's rate (Hz)",
+    )
 
     # Synergies
     n_synergies: IntProperty(
-        name="N", default=0, min=0, description="Number of synergies (0: suggested by VAF)"
+        name="N", default=SYNERGIES.n, min=0, description="Number of synergies (0: suggested by VAF)"
     )
-    vaf_threshold: FloatProperty(name="VAF threshold", default=0.9, min=0.0, max=1.0)
-    restarts: IntProperty(name="Restarts", default=10, min=1)
-    seed: IntProperty(name="Seed", default=0, min=0)
+    vaf_threshold: FloatProperty(
+        name="VAF threshold",
+        default=SYNERGIES.threshold,
+        min=0.0,
+        max=1.0,
+        description="Smallest variance accounted for that N = 0 accepts (0 to 1)",
+    )
+    restarts: IntProperty(
+        name="Restarts",
+        default=SYNERGIES.restarts,
+        min=1,
+        description="Seeded NMF restarts; the best is kept",
+    )
+    seed: IntProperty(
+        name="Seed",
+        default=SOLVER.seed,
+        min=0,
+        description="Seed of every random choice (same seed, same result)",
+    )
 
     # Character
-    armature: PointerProperty(name="Armature", type=bpy.types.Object, poll=_armature_poll)
-    body_mesh: PointerProperty(name="Body mesh", type=bpy.types.Object, poll=_mesh_poll)
-    # defaults: the paper's subject, as synergy_addon.config's
-    height_m: FloatProperty(name="Height", default=1.86, min=0.5, max=2.5, unit="LENGTH")
-    mass_kg: FloatProperty(name="Mass (kg)", default=72.0, min=10.0, max=300.0)
-    muscles: CollectionProperty(type=SYNERGY_PG_muscle)
-    muscle_index: IntProperty(default=0)
+    armature: PointerProperty(
+        name="Armature", type=bpy.types.Object, poll=_armature_poll, description="The armature to drive"
+    )
+    body_mesh: PointerProperty(
+        name="Body mesh",
+        type=bpy.types.Object,
+        poll=_mesh_poll,
+        description="The mesh showing the activations",
+    )
+    height_m: FloatProperty(
+        name="Height",
+        default=SUBJECT.height_m,
+        min=0.5,
+        max=2.5,
+        unit="LENGTH",
+        description="Subject's height (m)",
+    )
+    mass_kg: FloatProperty(
+        name="Mass (kg)", default=SUBJECT.mass_kg, min=10.0, max=300.0, description="Subject's mass (kg)"
+    )
+    muscles: CollectionProperty(type=SYNERGY_PG_muscle, description="Muscle parameters")
+    muscle_index: IntProperty(default=0, description="Selected muscle")
 
     # Solve
     config_path: StringProperty(
@@ -151,19 +329,64 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
         description="TOML config of the solve (empty: built from this scene)",
         update=_config_path_update,
     )
-    stage_raw: BoolProperty(name="Raw synergies", default=True)
-    stage_parameters: BoolProperty(name="Parameter optimisation", default=True)
-    stage_coefficients: BoolProperty(name="C(t) optimisation and filter", default=True)
+    stage_raw: BoolProperty(
+        name="Raw synergies", default=True, description="Replay the recorded synergies as they are"
+    )
+    stage_parameters: BoolProperty(
+        name="Parameter optimisation",
+        default=True,
+        description="Fit the muscle parameters (the paper's eq. 7)",
+    )
+    stage_coefficients: BoolProperty(
+        name="C(t) optimisation and filter", default=True, description="Re-optimise the coefficients C(t)"
+    )
     # Stage settings used when the config is built from the panels (a config
-    # file brings its own).
-    parameter_evaluations: IntProperty(name="Parameter evaluations", default=400, min=1)
-    coefficient_iterations: IntProperty(name="C(t) iterations", default=60, min=1)
+    # file brings its own); defaults are the solver's.
+    parameter_evaluations: IntProperty(
+        name="Parameter evaluations",
+        default=SOLVER.parameter_evaluations,
+        min=1,
+        description="Budget of simulations of the parameter stage",
+    )
+    coefficient_iterations: IntProperty(
+        name="C(t) iterations",
+        default=SOLVER.coefficient_iterations,
+        min=1,
+        description="Iterations of the C(t) optimisation",
+    )
 
     # Results
-    r2: CollectionProperty(type=SYNERGY_PG_r2)
-    r2_index: IntProperty(default=0)
-    result_stage: StringProperty(name="Stage shown", default="")
-    show_activation: BoolProperty(name="Show activation", default=True)
+    r2: CollectionProperty(type=SYNERGY_PG_r2, description="r^2 per DoF and stage")
+    r2_index: IntProperty(default=0, description="Selected r^2 row")
+    result_stage: EnumProperty(name="Stage shown", items=_stage_items, description="Which stage Apply keys")
+    bake_rate: EnumProperty(
+        name="Keys",
+        items=[
+            ("SCENE", "Scene rate", "One key per whole frame at the scene's frame rate"),
+            (
+                "RECORDING",
+                "Recording rate",
+                "Set the scene's frame rate to the recording's, one key per sample",
+            ),
+        ],
+        default="SCENE",
+        description="Frame rate of the keys (always on whole frames)",
+    )
+    show_activation: BoolProperty(
+        name="Show activation",
+        default=True,
+        description="Colour the body by each muscle's activation",
+        update=_show_update,
+    )
+    body_opacity: FloatProperty(
+        name="Body opacity",
+        default=0.4,
+        min=0.0,
+        max=1.0,
+        subtype="FACTOR",
+        description="Opacity of the body over the muscles (Material Preview and renders)",
+        update=_opacity_update,
+    )
     colormap: EnumProperty(
         name="Colour map",
         items=[
@@ -171,19 +394,25 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
             ("GREY_RED", "Grey to red", "Grey at rest, red when active"),
         ],
         default="HEAT",
+        description="Colours of activation 0 to 1",
+        update=_show_update,
     )
 
 
 class SYNERGY_PG_job(bpy.types.PropertyGroup):
     """Runtime state of the running job (not saved: lives on the window manager)."""
 
-    running: BoolProperty(default=False)
-    progress: FloatProperty(default=0.0, min=0.0, max=1.0, subtype="FACTOR")
-    stage: StringProperty(default="")
-    operator: StringProperty(default="")
+    running: BoolProperty(default=False, description="A solver job is running")
+    progress: FloatProperty(
+        default=0.0, min=0.0, max=1.0, subtype="FACTOR", description="Progress of the job"
+    )
+    stage: StringProperty(default="", description="What the job is doing")
+    operator: StringProperty(default="", description="The job's operator")
+    message: StringProperty(default="", description="The last refusal or error, shown in the panel")
 
 
 CLASSES = (
+    SYNERGY_PG_name,
     SYNERGY_PG_channel,
     SYNERGY_PG_dof,
     SYNERGY_PG_window,
@@ -194,12 +423,43 @@ CLASSES = (
 )
 
 
+PATH_PROPERTIES = ("emg_path", "motion_path", "config_path")
+
+
+def relative_paths(filepath=None, *_args) -> None:
+    """Before a save: the scene's file paths relative to the .blend (``//...``), so the folder can move.
+
+    Paths on another drive (Windows) stay absolute; Blender resolves both.
+    """
+    target = filepath if isinstance(filepath, str) and filepath else bpy.data.filepath
+    if not target:
+        return
+    start = os.path.dirname(os.path.abspath(target))
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "synergy", None)
+        if settings is None:
+            continue
+        for name in PATH_PROPERTIES:
+            value = getattr(settings, name)
+            if not value or value.startswith("//"):
+                continue
+            try:
+                rel = os.path.relpath(bpy.path.abspath(value), start)
+            except ValueError:  # another drive
+                continue
+            setattr(settings, name, "//" + rel.replace(os.sep, "/"))
+
+
 def register_properties() -> None:
     bpy.types.Scene.synergy = PointerProperty(type=SYNERGY_PG_settings)
     bpy.types.WindowManager.synergy_job = PointerProperty(type=SYNERGY_PG_job)
+    if relative_paths not in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.append(relative_paths)
 
 
 def unregister_properties() -> None:
+    if relative_paths in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.remove(relative_paths)
     for owner, name in ((bpy.types.Scene, "synergy"), (bpy.types.WindowManager, "synergy_job")):
         if hasattr(owner, name):
             delattr(owner, name)

@@ -10,12 +10,13 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from bpy.props import CollectionProperty, StringProperty
+from bpy.props import CollectionProperty, EnumProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from ..synergy_addon.errors import SynergyError
+from ..synergy_addon.errors import InputError, SynergyError
 from . import store
 from .retarget import FPS_KEY, FRAME_START_KEY, RECORDING_KEY
+from .safety import guarded, idle, refuse, require
 
 EMG_EXTENSIONS = (".c3d", ".csv", ".txt", ".tsv", ".sto", ".mot", ".mat")
 # Raw EMG above this many samples stays in its file (the path is kept); the
@@ -97,13 +98,30 @@ def load_recording(scene):
     )
 
 
-def import_emg_file(context, path: str) -> tuple[object, list[str]]:
-    """Read ``path`` and fill the scene (main thread; EMG files read in well under a second)."""
+def _split(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def import_emg_file(context, path: str, channels: str = "", names: str = "") -> tuple[object, list[str]]:
+    """Read ``path`` and fill the scene (main thread; EMG files read in well under a second).
+
+    ``channels``: comma-separated labels to read (empty: the channels the
+    reader recognises as EMG); ``names``: the muscle each of them records,
+    in the same order (empty: guessed from the labels).
+    """
     from ..synergy_addon.io import read_emg
 
+    picked, named = _split(channels), _split(names)
+    if named and len(named) != len(picked):
+        raise InputError(
+            f"{len(named)} names for {len(picked)} channels; give one name per channel, in the same order "
+            "(or leave the names empty)",
+            path=path,
+            field="names",
+        )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        rec = read_emg(path)
+        rec = read_emg(path, picked) if picked else read_emg(path)
     scene = context.scene
     settings = scene.synergy
     store_recording(scene, rec)
@@ -111,14 +129,87 @@ def import_emg_file(context, path: str) -> tuple[object, list[str]]:
     settings.emg_path = str(path)
     settings.channels.clear()
     muscles = model_muscle_names()
+    given = dict(zip(picked, named))
     for name, unit in zip(rec.channels, rec.units):
         item = settings.channels.add()
-        item.name, item.unit, item.muscle, item.use = name, unit, guess_muscle(name, muscles) or name, True
+        item.name, item.unit, item.use = name, unit, True
+        item.muscle = given.get(name) or guess_muscle(name, muscles) or name
     settings.channel_index = 0
+    fill_muscle_names(settings)
     if not len(settings.windows):
         w = settings.windows.add()
         w.name, w.start_s, w.stop_s = "whole recording", 0.0, rec.duration_s
+    _default_events(settings, [e.label for e in rec.events])
     return rec, [str(w.message) for w in caught]
+
+
+def fill_muscle_names(settings) -> None:
+    """The model muscles the channel picker offers (the solver's table)."""
+    settings.muscle_names.clear()
+    for name in model_muscle_names():
+        settings.muscle_names.add().name = name
+
+
+def _default_events(settings, labels: list[str]) -> None:
+    """Pick a start and an end label for *Windows from Events* (``... Start`` / ``... End`` when there)."""
+    starts = [lab for lab in labels if "start" in lab.lower()]
+    ends = [lab for lab in labels if "end" in lab.lower() or "stop" in lab.lower()]
+    if starts:
+        settings.event_start = starts[0]
+    if ends:
+        settings.event_end = ends[0]
+
+
+def windows_from_events(events, start_label: str, end_label: str) -> list[tuple[str, float, float]]:
+    """Trial windows (name, start s, stop s) from the recording's events.
+
+    Each ``start_label`` event opens a window that the next ``end_label``
+    event after it closes (with the same label: the next occurrence). The
+    window takes the start event's context as its name when it has one.
+    ``events``: (label, time s, context) triples.
+    """
+    ordered = sorted(events, key=lambda e: e[1])
+    out = []
+    for k, (label, t, context) in enumerate(ordered):
+        if label != start_label:
+            continue
+        stop = next((e[1] for e in ordered[k + 1 :] if e[0] == end_label and e[1] > t), None)
+        if stop is not None:
+            out.append((context or f"trial {len(out) + 1}", float(t), float(stop)))
+    return out
+
+
+class SYNERGY_OT_windows_from_events(bpy.types.Operator):
+    """Replace the trial windows by those the recording's events mark (From event to To event)"""
+
+    bl_idname = "synergy.windows_from_events"
+    bl_label = "Windows from Events"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        events = store.meta(context.scene, "recording").get("events", [])
+        return idle(cls) and require(cls, bool(events), "the recording has no events; add windows by hand")
+
+    @guarded
+    def execute(self, context):
+        settings = context.scene.synergy
+        events = store.meta(context.scene, "recording").get("events", [])
+        found = windows_from_events(events, settings.event_start, settings.event_end)
+        if not found:
+            return refuse(
+                self,
+                context,
+                f"no '{settings.event_end}' event follows a '{settings.event_start}' event in the recording; "
+                "choose other events",
+            )
+        settings.windows.clear()
+        for name, start, stop in found:
+            w = settings.windows.add()
+            w.name, w.start_s, w.stop_s = name, start, stop
+        settings.window_index = 0
+        self.report({"INFO"}, f"{len(found)} trial windows from the '{settings.event_start}' events")
+        return {"FINISHED"}
 
 
 class SYNERGY_OT_import_emg(bpy.types.Operator, ImportHelper):
@@ -131,6 +222,23 @@ class SYNERGY_OT_import_emg(bpy.types.Operator, ImportHelper):
     filter_glob: StringProperty(default=";".join(f"*{e}" for e in EMG_EXTENSIONS), options={"HIDDEN"})
     directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
     files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
+    channels: StringProperty(
+        name="Channels",
+        description="Labels of the channels to read, comma-separated (empty: those named like EMG)",
+    )
+    names: StringProperty(
+        name="Muscles",
+        description="The muscle each channel records, comma-separated in the same order (empty: guessed)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return idle(cls)
+
+    def draw(self, context):
+        col = self.layout.column()
+        col.prop(self, "channels")
+        col.prop(self, "names")
 
     def invoke(self, context, event):
         # Dropped on the viewport (FileHandler): the path is given, no browser.
@@ -138,15 +246,12 @@ class SYNERGY_OT_import_emg(bpy.types.Operator, ImportHelper):
             return self.execute(context)
         return super().invoke(context, event)
 
+    @guarded
     def execute(self, context):
         path = self.filepath
         if self.directory and len(self.files) and self.files[0].name:
             path = str(Path(self.directory) / self.files[0].name)
-        try:
-            rec, notes = import_emg_file(context, bpy.path.abspath(path))
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        rec, notes = import_emg_file(context, bpy.path.abspath(path), self.channels, self.names)
         for note in notes:
             self.report({"WARNING"}, note)
         self.report(
@@ -173,53 +278,169 @@ class SYNERGY_OT_import_motion(bpy.types.Operator, ImportHelper):
     bl_options = {"REGISTER", "UNDO"}
 
     filter_glob: StringProperty(default="*.bvh;*.fbx", options={"HIDDEN"})
+    scale: FloatProperty(
+        name="Scale",
+        default=0.0,
+        min=0.0,
+        soft_max=100.0,
+        description="Metres per file unit (0: from the skeleton's standing height and the subject's height)",
+    )
+    axis_up: EnumProperty(
+        name="Up",
+        items=[("AUTO", "Auto", "The axis the rest skeleton stands along")]
+        + [(a, a, f"{a} is up") for a in AXES],
+        default="AUTO",
+        description="The file's up axis",
+    )
+    axis_forward: EnumProperty(
+        name="Forward",
+        items=[("AUTO", "Auto", "X for a Z-up file, -Z for a Y-up one")]
+        + [(a, a, f"{a} is forward") for a in AXES],
+        default="AUTO",
+        description="The file's forward axis (the way the figure faces)",
+    )
+    frame_rate: EnumProperty(
+        name="Frame rate",
+        items=[
+            ("SCENE", "Scene's", "Time the motion to the scene's frame rate: it plays at its recorded speed"),
+            ("FILE", "File's", "Set the scene's frame rate to the file's, one frame per sample"),
+        ],
+        default="SCENE",
+        description="How the file's samples map onto frames",
+    )
 
+    @classmethod
+    def poll(cls, context):
+        return idle(cls)
+
+    def draw(self, context):
+        col = self.layout.column()
+        for name in ("scale", "axis_up", "axis_forward", "frame_rate"):
+            col.prop(self, name)
+
+    @guarded
     def execute(self, context):
         path = Path(bpy.path.abspath(self.filepath))
         ext = path.suffix.lower()
         if not path.is_file():
-            self.report({"ERROR"}, f"{path}: no such file; check the path")
-            return {"CANCELLED"}
+            return refuse(self, context, f"{path}: no such file; check the path")
+        if ext not in (".bvh", ".fbx"):
+            return refuse(self, context, f"{path}: motion is imported from .bvh or .fbx files, not '{ext}'")
         before = set(bpy.data.objects)
         try:
             if ext == ".bvh":
-                enable_addon("io_anim_bvh")
-                bpy.ops.import_anim.bvh(
-                    filepath=str(path),
-                    frame_start=1,
-                    use_fps_scale=False,
-                    update_scene_fps=False,
-                    update_scene_duration=True,
-                )
-            elif ext == ".fbx":
+                self._import_bvh(context, path)
+            else:
                 enable_addon("io_scene_fbx")
                 bpy.ops.import_scene.fbx(filepath=str(path))
-            else:
-                self.report({"ERROR"}, f"{path}: motion is imported from .bvh or .fbx files, not '{ext}'")
-                return {"CANCELLED"}
         except RuntimeError as exc:
-            self.report({"ERROR"}, f"{path}: the importer failed: {exc}")
-            return {"CANCELLED"}
+            return refuse(self, context, f"{path}: the importer failed: {exc}")
         armatures = [o for o in bpy.data.objects if o not in before and o.type == "ARMATURE"]
         if not armatures:
-            self.report({"ERROR"}, f"{path}: the file holds no armature")
-            return {"CANCELLED"}
+            return refuse(self, context, f"{path}: the file holds no armature")
         settings = context.scene.synergy
         arm = armatures[0]
         # where the importer put the samples, so a result can be keyed back onto them
         arm[FRAME_START_KEY] = 1.0
-        if ext == ".bvh":
-            arm[FPS_KEY] = _bvh_rate(path) or context.scene.render.fps / context.scene.render.fps_base
+        # the imported frames per second of recording (the scene's when the importer scaled the timing)
+        scene_fps = context.scene.render.fps / context.scene.render.fps_base
+        if ext == ".bvh" and self.frame_rate == "FILE":
+            arm[FPS_KEY] = _bvh_rate(path) or scene_fps
         else:
-            arm[FPS_KEY] = context.scene.render.fps / context.scene.render.fps_base
+            arm[FPS_KEY] = scene_fps
         if arm.animation_data is not None and arm.animation_data.action is not None:
             arm.animation_data.action.use_fake_user = True
             arm[RECORDING_KEY] = arm.animation_data.action.name
         settings.armature = arm
         settings.motion_path = str(path)
         guess_dof_mapping(settings, armatures[0], path)
+        missing = unmapped_arm(settings, armatures[0])
+        if missing:
+            self.report(
+                {"WARNING"},
+                f"{path.name}: no bones found for {', '.join(missing)} (the file has no right arm?); "
+                "pick them in the DoF table (Recording panel) before solving",
+            )
         self.report({"INFO"}, f"armature '{armatures[0].name}' with {len(armatures[0].data.bones)} bones")
         return {"FINISHED"}
+
+    def _import_bvh(self, context, path: Path) -> None:
+        """Blender's BVH importer with the scale, axes and timing that give a standing figure at speed."""
+        enable_addon("io_anim_bvh")
+        up, forward, scale = bvh_import_settings(path, context.scene.synergy.height_m)
+        up = up if self.axis_up == "AUTO" else self.axis_up
+        forward = forward if self.axis_forward == "AUTO" else self.axis_forward
+        if forward.lstrip("-") == up.lstrip("-"):
+            raise InputError(
+                f"{path}: the forward axis {forward} and the up axis {up} are the same axis; choose two different ones"
+            )
+        bpy.ops.import_anim.bvh(
+            filepath=str(path),
+            global_scale=self.scale or scale,
+            axis_up=up,
+            axis_forward=forward,
+            frame_start=1,
+            use_fps_scale=self.frame_rate == "SCENE",
+            update_scene_fps=self.frame_rate == "FILE",
+            update_scene_duration=True,
+        )
+
+
+AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
+ARM_DOFS = ("shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r")
+
+
+def bvh_import_settings(path: Path, height_m: float) -> tuple[str, str, float]:
+    """(up axis, forward axis, metres per unit) of a BVH file from its rest skeleton.
+
+    Up is the axis the rest skeleton is tallest along, pointing to the head
+    (a joint named head or neck; else the side of the hips with more joints);
+    forward is X for a Z-up file (the model's and OpenSim's habit) and -Z for
+    a Y-up one (the importer's default). The scale makes the rest skeleton
+    (its end sites at the crown and the toes) as tall as the subject.
+    """
+    from ..synergy_addon.io.bvh import read_bvh
+
+    bvh = read_bvh(path)
+    rest = bvh.rest_positions()
+    ends = [rest[k] + j.end_site for k, j in enumerate(bvh.joints) if j.end_site is not None]
+    pts = np.vstack([rest, *ends]) if ends else rest
+    extent = np.ptp(pts, axis=0)
+    k = int(np.argmax(extent))
+    root = rest[0, k]
+    heads = [i for i, j in enumerate(bvh.joints) if "head" in j.name.lower() or "neck" in j.name.lower()]
+    if heads:  # the head is up
+        above = rest[heads[0], k] > root
+    else:  # otherwise the side of the hips with more joints (spine, neck, shoulders) is
+        above = np.sum(rest[:, k] > root + 1e-9) >= np.sum(rest[:, k] < root - 1e-9)
+    sign = "" if above else "-"
+    up = sign + "XYZ"[k]
+    forward = "X" if k == 2 else ("-Z" if k == 1 else "Z")
+    scale = height_m / max(float(extent[k]), 1e-9)
+    return up, forward, scale
+
+
+def unmapped_arm(settings, armature) -> list[str]:
+    """The muscle-driven DoF with no bone, or with bones that are not one chain down the right arm.
+
+    A BVH without arms otherwise maps the wrist onto the head; such a
+    mapping is cleared so the solve refuses it in one sentence.
+    """
+    bones = armature.data.bones
+    table = {d.name: d for d in settings.dofs}
+    chain = [table[d].bone if d in table else "" for d in ARM_DOFS]
+    ok = all(b in bones for b in chain)
+    if ok:
+        # shoulder above elbow above wrist, each bone an ancestor of the next
+        for upper, lower in zip(chain, chain[1:]):
+            if upper != lower and bones[upper] not in bones[lower].parent_recursive:
+                ok = False
+    if ok:
+        return []
+    for d in ARM_DOFS:
+        if d in table:
+            table[d].bone, table[d].use = "", False
+    return list(ARM_DOFS)
 
 
 def _bvh_rate(path: Path) -> float:
@@ -306,6 +527,11 @@ class SYNERGY_OT_import_markers(bpy.types.Operator, ImportHelper):
 
     filter_glob: StringProperty(default="*.c3d;*.trc;*.csv", options={"HIDDEN"})
 
+    @classmethod
+    def poll(cls, context):
+        return idle(cls)
+
+    @guarded
     def execute(self, context):
         from ..synergy_addon.io import read_markers
 
@@ -315,8 +541,7 @@ class SYNERGY_OT_import_markers(bpy.types.Operator, ImportHelper):
                 warnings.simplefilter("always")
                 markers = read_markers(path)
         except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+            return refuse(self, context, str(exc))
         for w in caught:
             self.report({"WARNING"}, str(w.message))
         parent = build_marker_empties(context, markers, path.stem + ".markers")
@@ -334,6 +559,11 @@ class SYNERGY_OT_window_add(bpy.types.Operator):
     bl_label = "Add Trial Window"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context):
+        return idle(cls)
+
+    @guarded
     def execute(self, context):
         settings = context.scene.synergy
         duration = store.meta(context.scene, "recording")
@@ -351,11 +581,15 @@ class SYNERGY_OT_window_remove(bpy.types.Operator):
     bl_label = "Remove Trial Window"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context):
+        return idle(cls) and require(
+            cls, len(context.scene.synergy.windows) > 0, "there is no trial window to remove"
+        )
+
+    @guarded
     def execute(self, context):
         settings = context.scene.synergy
-        if not len(settings.windows):
-            self.report({"ERROR"}, "there is no trial window to remove")
-            return {"CANCELLED"}
         settings.windows.remove(settings.window_index)
         settings.window_index = max(0, min(settings.window_index, len(settings.windows) - 1))
         return {"FINISHED"}
@@ -389,5 +623,6 @@ CLASSES = (
     SYNERGY_OT_import_markers,
     SYNERGY_OT_window_add,
     SYNERGY_OT_window_remove,
+    SYNERGY_OT_windows_from_events,
     SYNERGY_FH_emg,
 )

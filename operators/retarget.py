@@ -222,6 +222,26 @@ def replace_dofs(
     return G
 
 
+def replace_dofs_check(arm, dof_bones: dict[str, str], skeleton, dofs) -> dict[str, str]:
+    """The segment mapping, or InputError for a DoF whose joint has no mapped bones (nothing is written)."""
+    from ..synergy_addon.errors import InputError
+
+    mapping = segment_mapping(arm, dof_bones, skeleton)
+    for dof in dofs:
+        group = _group_of(dof, skeleton)
+        if group is None:
+            raise InputError(
+                f"DoF '{dof}' is not a joint of the decomposition; it cannot be keyed on '{arm.name}'"
+            )
+        for seg in group[1:3]:
+            if seg not in mapping:
+                raise InputError(
+                    f"no bone of '{arm.name}' is mapped to segment '{seg}' (needed for '{dof}'); "
+                    "pick it in the DoF table (Recording panel)"
+                )
+    return mapping
+
+
 def _descendants(bones, index, k: int) -> list[int]:
     out = []
     for child in bones[k].children:

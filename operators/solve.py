@@ -16,9 +16,11 @@ from bpy.props import StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..synergy_addon.errors import InputError, SynergyError, SynergyWarning
-from . import activation, animation, character, store
+from . import store
 from .jobs import JobOperator
 from .recording import windows_array
+from .safety import guarded, idle, refuse, require
+from .timeline import recording_events
 
 RESULTS = "results"
 
@@ -48,9 +50,12 @@ def config_from_scene(scene):
         if s.motion_path:
             config.motion.file = Path(bpy.path.abspath(s.motion_path))
             config.motion.dofs = {d.name: d.bone for d in s.dofs if d.use and d.bone}
+            _check_arm_mapped(s, config.motion.file)
         windows = windows_array(s)
         config.trials.windows = [tuple(map(float, w)) for w in windows]
         config.trials.names = [w.name for w in s.windows]
+        if len(s.windows) and s.replay_window.isdigit():
+            config.trials.replay = min(int(s.replay_window), len(s.windows) - 1)
         config.processing = {
             "band_low_hz": s.band_low_hz,
             "band_high_hz": s.band_high_hz,
@@ -85,6 +90,24 @@ def config_from_scene(scene):
     # the muscle table's edits become the config's [muscles.<name>] initial parameters
     config.muscles = {**config.muscles, **muscle_overrides(scene, list(config.emg.muscles))}
     return config
+
+
+def _check_arm_mapped(settings, motion_file: Path) -> None:
+    """Refuse, before solving, a motion whose muscle-driven DoF have no bone (a BVH without arms)."""
+    from .recording import ARM_DOFS
+
+    if motion_file.suffix.lower() not in (".bvh", ".fbx"):
+        return
+    mapped = {d.name for d in settings.dofs if d.use and d.bone}
+    missing = [d for d in ARM_DOFS if d not in mapped]
+    # none of the arm found (a file without arms); one the user unticked is the user's choice
+    if len(missing) == len(ARM_DOFS):
+        raise InputError(
+            f"no bone carries {', '.join(missing)}: the muscles drive them, so the solve needs them; "
+            "pick the right arm's bones in the DoF table (Recording panel) or import a motion with arms",
+            path=motion_file,
+            field="motion.dofs",
+        )
 
 
 # ----------------------------------------------------------------------------- solve
@@ -177,6 +200,7 @@ def scene_payload(result, overrides: dict | None = None) -> dict:
         "replay_window_s": list(result.replay_window_s),
         "coefficient_rate_hz": float(result.envelope_rate_hz),
         "muscle_overrides": overrides or {},
+        "events": [list(e) for e in recording_events(config.emg.file)],
     }
 
 
@@ -243,6 +267,7 @@ def store_results(scene, result: dict) -> None:
         "replay_window_s": result["replay_window_s"],
         "muscle_overrides": result.get("muscle_overrides", {}),
         "coefficient_rate_hz": result.get("coefficient_rate_hz", 0.0),
+        "events": result.get("events", []),
     }
     store.put(scene, RESULTS, meta, **arrays)
 
@@ -252,12 +277,18 @@ def fill_tables(scene, summary: dict) -> None:
     s = scene.synergy
     s.r2.clear()
     paper = summary.get("paper_r2", {}).get(f"{summary.get('n_synergies', 2)}-synergy", {})
+    validation = summary.get("r2_validation") or {}
     for stage, table in summary.get("r2", {}).items():
         for dof, value in table.items():
             item = s.r2.add()
-            item.name, item.stage, item.r2 = dof, stage, float(value)
+            item.name, item.stage = dof, stage
+            item.r2 = float("nan") if value is None else float(value)
             ref = paper.get(stage, {}).get(dof)
             item.paper_r2 = -1.0 if ref is None else float(ref)
+            # r2_validation: stage -> DoF -> one r^2 per validation throw
+            values = [v for v in (validation.get(stage, {}) or {}).get(dof, []) or [] if v is not None]
+            item.n_validation = len(values)
+            item.validation_median = float(np.median(values)) if values else float("nan")
     from ..synergy_addon.character.muscles import HOLZBAUR_2005
 
     # the tendon slack length is not optimised (rigid tendon): keep what the table had
@@ -284,6 +315,15 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     job_name = "Solve"
 
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.synergy
+        return idle(cls) and require(
+            cls,
+            bool(s.config_path or s.emg_path),
+            "no EMG recording and no config file; import EMG (Recording panel) or choose a config",
+        )
+
     report_dir: StringProperty(
         name="Report Folder",
         description="Also write the report (results.json, CSVs, MJCF, figures) of this solve into this "
@@ -308,250 +348,6 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
             self.report({"INFO"}, f"report written to {result['report_dir']}")
 
 
-# ----------------------------------------------------------------------------- character
-
-
-def ensure_character(context, muscle_names: list[str] | None = None):
-    """The built-in armature and body mesh at the subject's size (made if missing)."""
-    from ..synergy_addon.character.muscles import muscles_for, paper_arm_muscles
-    from ..synergy_addon.character.skeleton import build_skeleton
-
-    s = context.scene.synergy
-    skeleton = build_skeleton(s.height_m, s.mass_kg)
-    arm = s.armature
-    if arm is None:
-        arm = character.build_armature(skeleton)
-        s.armature = arm
-    body = s.body_mesh
-    if body is None and "synergy_skeleton" in arm:
-        body = character.build_body_mesh(arm, skeleton)
-        s.body_mesh = body
-    muscles = muscles_for(muscle_names) if muscle_names else paper_arm_muscles()
-    if body is not None and "synergy_skeleton" in arm:
-        weights = character.muscle_regions(body, arm, skeleton, muscles.muscles)
-        activation.setup(body, weights, s.colormap)
-    activation.legend_image(s.colormap)
-    return arm, body, skeleton, muscles
-
-
-class SYNERGY_OT_build_character(bpy.types.Operator):
-    """Create the built-in full-body armature and body mesh at the subject's height and mass"""
-
-    bl_idname = "synergy.build_character"
-    bl_label = "Build Full-Body Character"
-    bl_options = {"REGISTER", "UNDO"}
-
-    def execute(self, context):
-        s = context.scene.synergy
-        s.armature, s.body_mesh = None, None
-        try:
-            arm, body, skeleton, muscles = ensure_character(context, _result_muscles(context.scene))
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        if not len(s.muscles):
-            for m in muscles.muscles:
-                item = s.muscles.add()
-                item.name = m.name
-                item.max_isometric_force = m.max_isometric_force
-                item.optimal_fiber_length = m.optimal_fiber_length
-                item.tendon_slack_length = m.tendon_slack_length
-        self.report({"INFO"}, f"'{arm.name}': {len(skeleton.segments)} bones, {skeleton.n_dofs} DoF")
-        return {"FINISHED"}
-
-
-def _result_muscles(scene) -> list[str] | None:
-    """The muscles of the stored result, else those the Recording panel maps (None: the paper's six)."""
-    from ..synergy_addon.character.muscles import HOLZBAUR_2005
-
-    meta = store.meta(scene, RESULTS)
-    if meta:
-        return meta["summary"]["synergies"]["muscles"]
-    mapped = [c.muscle for c in scene.synergy.channels if c.use and c.muscle in HOLZBAUR_2005]
-    return mapped or None
-
-
-def _resample(t_new: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
-    return np.vstack([np.interp(t_new, t, row) for row in np.atleast_2d(values)])
-
-
-class SYNERGY_OT_apply_result(bpy.types.Operator):
-    """Key the simulated arm angles (new action) and the muscle activations onto the character"""
-
-    bl_idname = "synergy.apply_result"
-    bl_label = "Apply to Armature"
-    bl_options = {"REGISTER", "UNDO"}
-
-    def execute(self, context):
-        scene = context.scene
-        meta = store.meta(scene, RESULTS)
-        if not meta:
-            self.report({"ERROR"}, "no results in this scene; run the solve first (Solve panel)")
-            return {"CANCELLED"}
-        s = scene.synergy
-        stage = s.result_stage if s.result_stage in meta["stages"] else meta["stages"][-1]
-        try:
-            arm, body, skeleton, muscles = ensure_character(context, meta["summary"]["synergies"]["muscles"])
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        try:
-            if "synergy_skeleton" in arm:
-                apply_stage(scene, arm, body, skeleton, meta, stage)
-            else:
-                apply_stage_imported(scene, arm, body, skeleton, meta, stage)
-        except SynergyError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        self.report(
-            {"INFO"}, f"stage '{stage}' keyed on '{arm.name}' (action '{arm.animation_data.action.name}')"
-        )
-        return {"FINISHED"}
-
-
-def _window_samples(scene, stage: str):
-    """Recording times inside the simulated window, the simulation's (t0, t1) and the stored arrays."""
-    data = store.arrays(scene, RESULTS)
-    t_motion = data["motion.time_s"]
-    t_sim = data[f"{stage}.time_s"]
-    t0, t1 = float(t_sim[0]), float(t_sim[-1])
-    keep = (t_motion >= t0 - 1e-9) & (t_motion <= t1 + 1e-9)
-    return data, keep, t0, t1
-
-
-def _key_body(scene, body, data, meta, stage, t, t0) -> None:
-    if body is None or activation.MODIFIER not in body.modifiers:
-        return
-    acts = _resample(t, data[f"{stage}.time_s"], data[f"{stage}.activations"])
-    muscles = meta["summary"]["synergies"]["muscles"]
-    if body.animation_data is not None:
-        body.animation_data.action = None
-    activation.key_activations(body, scene, t, dict(zip(muscles, acts)), f"{body.name} {stage}", t0_s=t0)
-    activation.show(body, scene.synergy.show_activation)
-
-
-def _key_curves(scene, data, meta, stage, t, t0) -> None:
-    """C(t) and the activations of the stage as Graph Editor curves on the ``Synergies`` Empty."""
-    from . import curves
-
-    key = f"{stage}.coefficients"
-    rate = float(meta.get("coefficient_rate_hz") or 0.0)
-    if key not in data or rate <= 0:
-        return
-    C = np.atleast_2d(data[key])
-    t_c = float(data[f"{stage}.time_s"][0]) + np.arange(C.shape[1]) / rate
-    acts = _resample(t, data[f"{stage}.time_s"], data[f"{stage}.activations"])
-    summary = meta["summary"]["synergies"]
-    W = np.asarray(summary.get("W", np.zeros((len(summary["muscles"]), C.shape[0]))), dtype=float)
-    curves.key_synergies(scene, W, C, summary["muscles"], t_c, t0, acts, t, action_name=f"Synergies {stage}")
-
-
-def apply_stage_imported(scene, arm, body, skeleton, meta: dict, stage: str) -> None:
-    """Key one stage onto an imported (BVH, FBX) armature in a new action.
-
-    The bones of the muscle-driven DoF (mapped in the DoF table or guessed
-    from the names) are turned so that :mod:`synergy_addon.mocap.motion`'s
-    measurement gives the simulated angles; every other bone plays the
-    imported action, which is kept unchanged. Same time mapping as
-    :func:`apply_stage`.
-    """
-    from . import retarget
-
-    data, keep, t0, t1 = _window_samples(scene, stage)
-    t = data["motion.time_s"][keep]
-    dofs = meta["summary"]["dofs"]
-    sim = _resample(t, data[f"{stage}.time_s"], data[f"{stage}.q"])
-    dof_bones = {d.name: d.bone for d in scene.synergy.dofs if d.use and d.bone}
-    retarget.key_imported(
-        arm,
-        scene,
-        skeleton,
-        t,
-        dict(zip(dofs, sim)),
-        dof_bones,
-        f"{arm.name} {stage}",
-        motion_start_s=float(data["motion.time_s"][0]),
-        rate_hz=float(meta["motion_rate_hz"]),
-        t0_s=t0,
-    )
-    _key_body(scene, body, data, meta, stage, t, t0)
-    _key_curves(scene, data, meta, stage, t, t0)
-    fps = scene.render.fps / scene.render.fps_base
-    scene.frame_end = int(np.ceil(scene.frame_start + (t1 - t0) * fps - 1e-6))
-
-
-def apply_stage(scene, arm, body, skeleton, meta: dict, stage: str) -> None:
-    """Key one stage: recording on the whole body, simulation on the muscle DoF, activations.
-
-    The simulation (1 kHz) is resampled onto the recording's own frames
-    (100 Hz in the samples) and keyed at their fractional scene frames, so
-    the recording's time maps onto the scene without drift; the replayed
-    window's start lands on the scene's first frame.
-    """
-    data = store.arrays(scene, RESULTS)
-    t_motion = data["motion.time_s"]
-    t_sim = data[f"{stage}.time_s"]
-    t0, t1 = float(t_sim[0]), float(t_sim[-1])
-    keep = (t_motion >= t0 - 1e-9) & (t_motion <= t1 + 1e-9)
-    t = t_motion[keep]
-    names = skeleton.dof_names
-    q = np.zeros((len(names), t.size))
-    q[names.index("pelvis_ty")] = skeleton.standing_pelvis_height
-    for row, name in enumerate(meta["motion_names"]):
-        if name in names:
-            q[names.index(name)] = data["motion.values"][row, keep]
-    dofs = meta["summary"]["dofs"]
-    q_sim = q.copy()
-    sim = _resample(t, t_sim, data[f"{stage}.q"])
-    for row, name in enumerate(dofs):
-        q_sim[names.index(name)] = sim[row]
-    # The recording is keyed once into its own action and then left alone;
-    # every stage gets a new action copied from it with the arm bones replaced.
-    recorded = bpy.data.actions.get(arm.get("synergy_recording_action", ""))
-    if recorded is None:
-        recorded = character.key_joint_angles(
-            arm, skeleton, scene, t, q, names, f"{arm.name} recording", t0_s=t0
-        )
-        recorded.use_fake_user = True
-        arm["synergy_recording_action"] = recorded.name
-    animation.assign_action(arm, recorded)
-    action = character.key_joint_angles(
-        arm, skeleton, scene, t, q_sim, names, f"{arm.name} {stage}", t0_s=t0, replace_dofs=dofs
-    )
-    action["synergy_stage"] = stage
-    if body is not None:
-        acts = _resample(t, t_sim, data[f"{stage}.activations"])
-        muscles = meta["summary"]["synergies"]["muscles"]
-        if body.animation_data is not None:
-            body.animation_data.action = None
-        activation.key_activations(body, scene, t, dict(zip(muscles, acts)), f"{body.name} {stage}", t0_s=t0)
-        activation.show(body, scene.synergy.show_activation)
-    _key_curves(scene, data, meta, stage, t, t0)
-    fps = scene.render.fps / scene.render.fps_base
-    scene.frame_end = int(np.ceil(scene.frame_start + (t1 - t0) * fps - 1e-6))
-
-
-class SYNERGY_OT_show_activation(bpy.types.Operator):
-    """Switch the activation colours of the body mesh on or off"""
-
-    bl_idname = "synergy.show_activation"
-    bl_label = "Show Activation"
-    bl_options = {"REGISTER", "UNDO"}
-
-    def execute(self, context):
-        s = context.scene.synergy
-        if s.body_mesh is None or activation.MODIFIER not in s.body_mesh.modifiers:
-            self.report({"ERROR"}, "no body mesh with activation colours; apply a result first")
-            return {"CANCELLED"}
-        activation.show(s.body_mesh, s.show_activation)
-        group = s.body_mesh.modifiers[activation.MODIFIER].node_group
-        for node in group.nodes:
-            if node.bl_idname == "ShaderNodeValToRGB":
-                activation.set_ramp(node.color_ramp, s.colormap)
-        activation.legend_image(s.colormap)
-        return {"FINISHED"}
-
-
 # ----------------------------------------------------------------------------- export
 
 
@@ -564,6 +360,15 @@ class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
     use_filter_folder = True
     filepath: StringProperty(subtype="DIR_PATH")
 
+    @classmethod
+    def poll(cls, context):
+        return idle(cls) and require(
+            cls,
+            store.has(context.scene, RESULTS),
+            "no results in this scene; run the solve first (Solve panel)",
+        )
+
+    @guarded
     def execute(self, context):
         from ..synergy_addon.io._files import write_text_atomic
         from ..synergy_addon.io.opensim import write_sto
@@ -572,8 +377,7 @@ class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
         scene = context.scene
         meta = store.meta(scene, RESULTS)
         if not meta:
-            self.report({"ERROR"}, "no results in this scene; run the solve first (Solve panel)")
-            return {"CANCELLED"}
+            return refuse(self, context, "no results in this scene; run the solve first (Solve panel)")
         out = Path(bpy.path.abspath(self.filepath))
         if out.suffix:
             out = out.parent
@@ -593,8 +397,7 @@ class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
                 out / f"activations_{stage}.sto", Recording(muscles, rate, acts, start_time_s=float(t[0]))
             )
         except (OSError, SynergyError) as exc:
-            self.report({"ERROR"}, f"{out}: {exc}")
-            return {"CANCELLED"}
+            return refuse(self, context, f"{out}: {exc}")
         self.report({"INFO"}, f"model.xml, results.json, activations_{stage}.csv/.sto written to {out}")
         return {"FINISHED"}
 
@@ -607,30 +410,35 @@ class SYNERGY_OT_export_config(bpy.types.Operator, ExportHelper):
     filename_ext = ".toml"
     filter_glob: StringProperty(default="*.toml", options={"HIDDEN"})
 
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.synergy
+        return require(
+            cls, bool(s.config_path or s.emg_path), "nothing to export: import EMG or choose a config first"
+        )
+
+    @guarded
     def execute(self, context):
         from ..synergy_addon.config import dump_config
         from ..synergy_addon.io._files import write_text_atomic
 
         path = Path(bpy.path.abspath(self.filepath))
         if path.suffix.lower() != ".toml":
-            self.report({"ERROR"}, f"{path}: the config is a TOML file; give the name a .toml extension")
-            return {"CANCELLED"}
+            return refuse(
+                self, context, f"{path}: the config is a TOML file; give the name a .toml extension"
+            )
         try:
             config = config_from_scene(context.scene)
             text = dump_config(config, relative_to=path.parent)
             write_text_atomic(path, text)
         except (OSError, SynergyError) as exc:
-            self.report({"ERROR"}, f"{path}: {exc}")
-            return {"CANCELLED"}
+            return refuse(self, context, f"{path}: {exc}")
         self.report({"INFO"}, f"config written to {path}")
         return {"FINISHED"}
 
 
 CLASSES = (
     SYNERGY_OT_solve,
-    SYNERGY_OT_build_character,
-    SYNERGY_OT_apply_result,
-    SYNERGY_OT_show_activation,
     SYNERGY_OT_export_results,
     SYNERGY_OT_export_config,
 )

@@ -11,6 +11,7 @@ from ..synergy_addon.errors import InputError
 from . import store
 from .jobs import JobOperator
 from .recording import load_recording, windows_array
+from .safety import idle, require
 
 
 @dataclass
@@ -38,40 +39,27 @@ def extract(recording, settings: ExtractionSettings, progress, cancel) -> dict:
     ``envelopes`` (D x T), ``vaf_curve`` (N = 1..n_max), ``n``, ``vaf``,
     ``vaf_per_muscle``, ``rate_hz``, ``boundaries``, ``muscles``, ``settings``.
     """
-    from ..synergy_addon.progress import subrange
-    from ..synergy_addon.synergies import emg, nmf
+    from ..synergy_addon.synergies import emg, extraction
 
     proc = emg.ProcessingSettings(**settings.processing)
     proc.validate()
     selected = recording.select(settings.channels)
-    env = emg.process_emg(selected, proc, progress=subrange(progress, 0.0, 0.3), cancel=cancel)
-    if settings.windows:
-        trials = emg.TrialSet.from_windows(env, settings.windows)
-        if proc.normalise == "peak":
-            trials = trials.normalised_by_peak()
-    else:
-        trials = emg.TrialSet.whole(env)
-    A = trials.data
-    D = A.shape[0]
+    D = len(selected.channels)
     if settings.n > D:
         raise InputError(f"N = {settings.n} synergies for {D} muscles; choose N from 1 to {D}", field="N")
-    # The VAF curve is computed up to the chosen N, or up to the first N that
-    # reaches the threshold: larger N cost much more and say little.
-    n_max = settings.n or D
-    kwargs = dict(
-        muscles=settings.muscles, restarts=settings.restarts, seed=settings.seed, rate_hz=trials.rate_hz
+    # The one extraction of the command line and the solve: same curve, same suggested N.
+    ex = extraction.extract(
+        selected,
+        proc,
+        n=settings.n or None,
+        threshold=settings.vaf_threshold,
+        options=extraction.NmfOptions(restarts=settings.restarts, seed=settings.seed),
+        windows=settings.windows or None,
+        muscles=settings.muscles,
+        progress=progress,
+        cancel=cancel,
     )
-    curve = []
-    weight = n_max * (n_max + 1) / 2
-    for n in range(1, n_max + 1):
-        done = (n - 1) * n / 2
-        sub = subrange(progress, 0.3 + 0.7 * done / weight, 0.3 + 0.7 * (done + n) / weight)
-        curve.append(nmf.extract_synergies(A, n, progress=sub, cancel=cancel, **kwargs))
-        if not settings.n and curve[-1].vaf >= settings.vaf_threshold:
-            break
-    vafs = [c.vaf for c in curve]
-    n = settings.n or nmf.suggest_n(vafs, settings.vaf_threshold)
-    chosen = curve[n - 1]
+    trials, chosen, n, vafs, A = ex.trials, ex.chosen, ex.chosen.n, ex.vafs, ex.trials.data
     progress(1.0, "Synergies extracted")
     return {
         "W": chosen.W,
@@ -85,7 +73,7 @@ def extract(recording, settings: ExtractionSettings, progress, cancel) -> dict:
         "boundaries": np.asarray(trials.boundaries),
         "muscles": list(settings.muscles),
         "channels": list(settings.channels),
-        "settings": proc.to_dict(),
+        "settings": ex.settings.to_dict(),
     }
 
 
@@ -176,6 +164,17 @@ class SYNERGY_OT_extract(JobOperator, bpy.types.Operator):
     bl_label = "Extract Synergies"
     bl_options = {"REGISTER", "UNDO"}
     job_name = "Extract synergies"
+
+    @classmethod
+    def poll(cls, context):
+        scene = context.scene
+        return (
+            idle(cls)
+            and require(cls, store.has(scene, "recording"), "no EMG recording; import one first (Import EMG)")
+            and require(
+                cls, any(c.use for c in scene.synergy.channels), "no EMG channel is ticked in the Recording panel"
+            )
+        )
 
     def prepare(self, context):
         scene = context.scene

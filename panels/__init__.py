@@ -6,9 +6,9 @@ scene properties and what the operators stored.
 
 import bpy
 
-from . import main
+from . import main, throw
 
-CLASSES: tuple = main.CLASSES
+CLASSES: tuple = main.CLASSES + throw.CLASSES
 
 
 def register() -> None:

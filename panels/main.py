@@ -39,23 +39,28 @@ def op(layout, idname: str, **kwargs):
 
 
 class SYNERGY_UL_channels(bpy.types.UIList):
-    """EMG channel -> model muscle."""
+    """EMG channel -> model muscle (a picker of the model's muscles)."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
         row.prop(item, "use", text="")
-        row.label(text=item.name)
-        row.prop(item, "muscle", text="", emboss=True)
+        row.label(text=item.name)  # the file's label
+        # the muscle it records: pick a model muscle, or type any name (W's row takes it)
+        row.prop_search(item, "muscle", data, "muscle_names", text="", icon="FORCE_MAGNETIC")
 
 
 class SYNERGY_UL_dofs(bpy.types.UIList):
-    """Model DoF <- armature bone."""
+    """Model DoF <- armature bone (a picker of the armature's bones)."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
         row.prop(item, "use", text="")
         row.label(text=item.name)
-        row.prop(item, "bone", text="")
+        arm = context.scene.synergy.armature
+        if arm is not None and arm.type == "ARMATURE":
+            row.prop_search(item, "bone", arm.data, "bones", text="", icon="BONE_DATA")
+        else:
+            row.prop(item, "bone", text="")
 
 
 class SYNERGY_UL_windows(bpy.types.UIList):
@@ -76,19 +81,34 @@ class SYNERGY_UL_muscles(bpy.types.UIList):
         sub.label(text=f"{item.max_isometric_force_opt:.0f} N" if item.optimised else "-")
 
 
+def _r2_text(value: float) -> str:
+    return "-" if value != value else f"{value:.3f}"  # NaN: no value
+
+
 class SYNERGY_UL_r2(bpy.types.UIList):
+    """One row per DoF and stage: r^2, the paper's, the validation throws' median."""
+
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
         row.label(text=item.name)
         row.label(text=item.stage)
-        row.label(text=f"{item.r2:.3f}")
+        row.label(text=_r2_text(item.r2))
         row.label(text=f"{item.paper_r2:.2f}" if item.paper_r2 >= 0 else "-")
+        row.label(
+            text=f"{_r2_text(item.validation_median)} ({item.n_validation})" if item.n_validation else "-"
+        )
 
 
 class _Base:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Synergy"
+
+
+def _job_bar(layout, job, text: str = "") -> None:
+    row = layout.row(align=True)
+    row.progress(factor=job.progress, type="BAR", text=f"{job.stage} {100 * job.progress:.0f} %")
+    row.operator("synergy.cancel_job", text=text, icon="CANCEL")
 
 
 class SYNERGY_PT_main(_Base, bpy.types.Panel):
@@ -99,15 +119,30 @@ class SYNERGY_PT_main(_Base, bpy.types.Panel):
         layout = self.layout
         job = getattr(context.window_manager, "synergy_job", None)
         if job is not None and job.running:
-            row = layout.row(align=True)
-            row.progress(factor=job.progress, type="BAR", text=f"{job.stage} {100 * job.progress:.0f} %")
-            row.operator("synergy.cancel_job", text="", icon="CANCEL")
+            _job_bar(layout, job)
         else:
             layout.label(text="Recording > Synergies > Character > Solve > Results")
+        if job is not None and job.message:
+            box = layout.box()
+            for k, line in enumerate(_wrap(job.message, 48)):
+                box.label(text=line, icon="ERROR" if k == 0 else "BLANK1")
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    """Lines of at most ``width`` characters (panels do not wrap labels)."""
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    return lines + ([line] if line else [])
 
 
 class SYNERGY_PT_recording(_Base, bpy.types.Panel):
     bl_label = "Recording"
+    bl_idname = "SYNERGY_PT_recording"
     bl_parent_id = "SYNERGY_PT_main"
 
     def draw(self, context):
@@ -130,13 +165,31 @@ class SYNERGY_PT_recording(_Base, bpy.types.Panel):
         if len(s.dofs):
             layout.label(text="Model DoF <- bone")
             layout.template_list("SYNERGY_UL_dofs", "", s, "dofs", s, "dof_index", rows=3)
+            row = layout.row(align=True)
+            op(row, "synergy.bone_map_save", text="Save Map", icon="PRESET_NEW")
+            op(row, "synergy.bone_map_load", text="Load Map", icon="PRESET")
         layout.label(text="Trial windows (s)")
         row = layout.row()
         row.template_list("SYNERGY_UL_windows", "", s, "windows", s, "window_index", rows=2)
         col = row.column(align=True)
         col.operator("synergy.window_add", text="", icon="ADD")
         col.operator("synergy.window_remove", text="", icon="REMOVE")
-        col = layout.column(align=True)
+        if meta and meta.get("events"):
+            row = layout.row(align=True)
+            row.prop(s, "event_start", text="")
+            row.prop(s, "event_end", text="")
+            row.operator("synergy.windows_from_events", text="", icon="MARKER_HLT")
+        layout.prop(s, "replay_window")
+
+
+class SYNERGY_PT_processing(_Base, bpy.types.Panel):
+    bl_label = "EMG Processing"
+    bl_parent_id = "SYNERGY_PT_recording"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        s = context.scene.synergy
+        col = self.layout.column(align=True)
         col.prop(s, "band_low_hz")
         col.prop(s, "band_high_hz")
         col.prop(s, "lowpass_hz")
@@ -179,6 +232,7 @@ class SYNERGY_PT_synergies(_Base, bpy.types.Panel):
 
 class SYNERGY_PT_character(_Base, bpy.types.Panel):
     bl_label = "Character"
+    bl_idname = "SYNERGY_PT_character"
     bl_parent_id = "SYNERGY_PT_main"
 
     def draw(self, context):
@@ -190,24 +244,37 @@ class SYNERGY_PT_character(_Base, bpy.types.Panel):
         row.prop(s, "height_m")
         row.prop(s, "mass_kg")
         op(layout, "synergy.build_character", text="Build Full-Body Character", icon="OUTLINER_OB_ARMATURE")
-        if len(s.muscles):
-            layout.label(text="Muscle: F max initial / optimised")
-            layout.template_list("SYNERGY_UL_muscles", "", s, "muscles", s, "muscle_index", rows=4)
-            if 0 <= s.muscle_index < len(s.muscles):
-                m = s.muscles[s.muscle_index]
-                col = layout.column(align=True)
-                col.prop(m, "max_isometric_force")
-                col.prop(m, "optimal_fiber_length")
-                col.prop(m, "tendon_slack_length")
-                if m.optimised:
-                    col.label(
-                        text=f"Optimised: F max {m.max_isometric_force_opt:.1f} N, "
-                        f"L opt {m.optimal_fiber_length_opt:.4f} m"
-                    )
+
+
+class SYNERGY_PT_muscles(_Base, bpy.types.Panel):
+    bl_label = "Muscle Parameters"
+    bl_parent_id = "SYNERGY_PT_character"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.synergy
+        if not len(s.muscles):
+            layout.label(text="Build the character or run a solve first")
+            return
+        layout.label(text="Muscle: F max initial / optimised")
+        layout.template_list("SYNERGY_UL_muscles", "", s, "muscles", s, "muscle_index", rows=4)
+        if 0 <= s.muscle_index < len(s.muscles):
+            m = s.muscles[s.muscle_index]
+            col = layout.column(align=True)
+            col.prop(m, "max_isometric_force")
+            col.prop(m, "optimal_fiber_length")
+            col.prop(m, "tendon_slack_length")
+            if m.optimised:
+                col.label(
+                    text=f"Optimised: F max {m.max_isometric_force_opt:.1f} N, "
+                    f"L opt {m.optimal_fiber_length_opt:.4f} m"
+                )
 
 
 class SYNERGY_PT_solve(_Base, bpy.types.Panel):
     bl_label = "Solve"
+    bl_idname = "SYNERGY_PT_solve"
     bl_parent_id = "SYNERGY_PT_main"
 
     def draw(self, context):
@@ -218,23 +285,32 @@ class SYNERGY_PT_solve(_Base, bpy.types.Panel):
         col.prop(s, "stage_raw")
         col.prop(s, "stage_parameters")
         col.prop(s, "stage_coefficients")
-        if not s.config_path:
-            col = layout.column(align=True)
-            col.prop(s, "parameter_evaluations")
-            col.prop(s, "coefficient_iterations")
-        else:
-            layout.label(text="Stage settings: from the config file")
         job = getattr(context.window_manager, "synergy_job", None)
         if job is not None and job.running:
-            row = layout.row(align=True)
-            row.progress(factor=job.progress, type="BAR", text=f"{job.stage} {100 * job.progress:.0f} %")
-            row.operator("synergy.cancel_job", text="Cancel", icon="CANCEL")
+            _job_bar(layout, job, text="Cancel")
         else:
             op(layout, "synergy.solve", text="Run", icon="PLAY")
 
 
+class SYNERGY_PT_solver_settings(_Base, bpy.types.Panel):
+    bl_label = "Optimiser Settings"
+    bl_parent_id = "SYNERGY_PT_solve"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.synergy
+        if s.config_path:
+            layout.label(text="From the config file")
+            return
+        col = layout.column(align=True)
+        col.prop(s, "parameter_evaluations")
+        col.prop(s, "coefficient_iterations")
+
+
 class SYNERGY_PT_results(_Base, bpy.types.Panel):
     bl_label = "Results"
+    bl_idname = "SYNERGY_PT_results"
     bl_parent_id = "SYNERGY_PT_main"
 
     def draw(self, context):
@@ -242,24 +318,33 @@ class SYNERGY_PT_results(_Base, bpy.types.Panel):
         s = context.scene.synergy
         meta = stored_meta(context.scene, "results")
         if meta:
-            layout.label(text="r^2 per DoF and stage (paper)")
+            layout.label(text="r^2: DoF, stage, ours, paper, validation median (throws)")
             layout.template_list("SYNERGY_UL_r2", "", s, "r2", s, "r2_index", rows=4)
         else:
             layout.label(text="No results yet")
         row = layout.row(align=True)
         row.prop(s, "result_stage", text="Stage")
-        op(row, "synergy.apply_result", text="Apply to Armature", icon="ARMATURE_DATA")
+        row.prop(s, "bake_rate", text="")
+        op(layout, "synergy.apply_result", text="Apply to Armature", icon="ARMATURE_DATA")
         row = layout.row(align=True)
         row.prop(s, "show_activation")
         row.prop(s, "colormap", text="")
-        op(row, "synergy.show_activation", text="", icon="FILE_REFRESH")
+        layout.prop(s, "body_opacity", slider=True)
         legend = bpy.data.images.get("SynergyLegend")
         if legend is not None and s.show_activation:
             split = layout.split(factor=0.1)
             split.label(text="0")
             split.template_icon(icon_value=layout.icon(legend), scale=1.0)
             layout.label(text="activation 0 (left) to 1 (right)")
-        col = layout.column(align=True)
+
+
+class SYNERGY_PT_export(_Base, bpy.types.Panel):
+    bl_label = "Export"
+    bl_parent_id = "SYNERGY_PT_results"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
         op(col, "synergy.export_results", text="Export MJCF / CSV / .sto", icon="EXPORT")
         op(col, "synergy.export_config", text="Export Config (TOML)", icon="TEXT")
 
@@ -272,8 +357,12 @@ CLASSES = (
     SYNERGY_UL_r2,
     SYNERGY_PT_main,
     SYNERGY_PT_recording,
+    SYNERGY_PT_processing,
     SYNERGY_PT_synergies,
     SYNERGY_PT_character,
+    SYNERGY_PT_muscles,
     SYNERGY_PT_solve,
+    SYNERGY_PT_solver_settings,
     SYNERGY_PT_results,
+    SYNERGY_PT_export,
 )

@@ -12,6 +12,8 @@ import numpy as np
 from synergy_control.operators import activation, animation, character
 from synergy_control.synergy_addon.character import muscles as muscles_mod
 from synergy_control.synergy_addon.character.skeleton import build_skeleton, segment_poses
+from synergy_control.synergy_addon.character import rig
+M = rig.MODEL_TO_BLENDER
 scene = bpy.context.scene
 scene.render.fps, scene.render.fps_base, scene.frame_start = 24, 1.0, 1
 API = {api!r}
@@ -43,15 +45,27 @@ RESULT["new_name"] = new.name
 curves = {{f"{{fc.data_path}}[{{fc.array_index}}]": fc for fc in animation.fcurves(new, arm, api=API)}}
 elbow_axes = character.joint_axes(arm, sk, "ulna_r")
 k, sign = elbow_axes[0]
-fc = curves[f'pose.bones["ulna_r"].rotation_euler[{{k}}]']
+fc = curves[f'pose.bones["forearm.R"].rotation_euler[{{k}}]']
 chosen = [0, 37, 50, 100]
 frames = animation.frames_for_times(t[chosen], scene)
 RESULT["elbow_frames"] = frames.tolist()
-RESULT["elbow_keys"] = (sign * animation.sample(fc, frames)).tolist()
+# a channel holds the angle from the rest pose
+RESULT["elbow_keys"] = (sign * animation.sample(fc, frames) + rig.rest_pose(sk)[names.index("elbow_flexion_r")]).tolist()
 RESULT["elbow_expected"] = q_sim[1, chosen].tolist()
-fc_leg = curves[f'pose.bones["femur_r"].rotation_euler[{{character.joint_axes(arm, sk, "femur_r")[0][0]}}]']
+fc_leg = curves[f'pose.bones["thigh.R"].rotation_euler[{{character.joint_axes(arm, sk, "femur_r")[0][0]}}]']
 RESULT["leg_from_recording"] = float(np.max(np.abs(animation.sample(fc_leg, frames) * character.joint_axes(arm, sk, "femur_r")[0][1] - q_rec[names.index("hip_flexion_r"), chosen])))
-# The whole pose at an integer frame against the solver's forward kinematics.
+# Blender's metarig conventions: names, facing -Y, limits
+RESULT["bones"] = sorted(b.name for b in arm.data.bones)
+bones = arm.data.bones
+RESULT["facing"] = [bones["hand.L"].head_local[0] > 0.1, bones["hand.R"].head_local[0] < -0.1,
+                    bones["toe.R"].tail_local[1] < bones["foot.R"].head_local[1] - 0.1]
+RESULT["locks"] = {{n: list(arm.pose.bones[n].lock_rotation) for n in ("shin.R", "forearm.R", "upper_arm.R", "toe.L")}}
+lim = arm.pose.bones["forearm.R"].constraints["DoF range"]
+RESULT["elbow_limit_deg"] = [np.degrees(lim.min_x), np.degrees(lim.max_x), lim.use_limit_x]
+RESULT["modes"] = {{n: arm.pose.bones[n].rotation_mode for n in ("upper_arm.R", "forearm.R", "hand.R", "spine", "thigh.L")}}
+# The whole pose at an integer frame against the solver's forward kinematics
+# (the armature's rest is the model's rest pose, elbows and knees a little bent).
+rest = segment_poses(sk, rig.rest_pose(sk))
 errs = []
 for f in (1, 9, 17, 25):
     scene.frame_set(f)
@@ -60,10 +74,12 @@ for f in (1, 9, 17, 25):
     for j, d in enumerate(muscle_dofs):
         qv[names.index(d)] = np.interp(ts, t, q_sim[j])
     poses = segment_poses(sk, qv)
-    for seg in ("humerus_r", "ulna_r", "hand_r", "femur_r", "torso"):
-        R = poses[seg][1] @ np.array(arm.data.bones[seg].matrix_local.to_3x3())
-        errs.append(float(np.abs(np.array(arm.pose.bones[seg].matrix.to_3x3()) - R).max()))
-        errs.append(float(np.abs(np.array(arm.pose.bones[seg].head) - poses[seg][0]).max()))
+    for seg in ("humerus_r", "radius_r", "hand_r", "femur_r", "torso", "pelvis", "head", "toes_l", "clavicle_r"):
+        bone = rig.bone_of(seg)
+        R = M @ poses[seg][1] @ rest[seg][1].T @ M.T @ np.array(arm.data.bones[bone].matrix_local.to_3x3())
+        errs.append(float(np.abs(np.array(arm.pose.bones[bone].matrix.to_3x3()) - R).max()))
+        head = poses[seg][0] + (poses[seg][1] @ np.array(sk.segment(seg).tip) if seg == "pelvis" else 0.0)
+        errs.append(float(np.abs(np.array(arm.pose.bones[bone].head) - M @ head).max()))
 RESULT["fk_error"] = max(errs)
 
 # Activation colours on the generated body mesh.
@@ -92,14 +108,15 @@ RESULT["n_outside"] = int(outside.sum())
 RESULT["region_change"] = float(np.abs(cols[13][region] - cols[1][region]).max())
 RESULT["outside_change"] = float(np.abs(cols[13][outside] - cols[1][outside]).max())
 RESULT["colormap_error"] = max(float(np.abs(cols[f] - expect[f]).max()) for f in (1, 13))
-RESULT["biceps_on_humerus"] = bool(np.all(body.vertex_groups["humerus_r"].index in [g.group for g in body.data.vertices[int(np.argmax(mask))].groups] for _ in [0]))
+peak = body.data.vertices[int(np.argmax(mask))]
+RESULT["biceps_groups"] = [body.vertex_groups[g.group].name for g in peak.groups if g.weight > 0.5]
 
 # A tiny Workbench render at the peak and at rest: red pixels only at the peak.
 cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
 scene.collection.objects.link(cam)
-humerus_mid = (np.array(arm.data.bones["humerus_r"].head_local) + np.array(arm.data.bones["humerus_r"].tail_local)) / 2
-cam.location = humerus_mid + np.array([1.2, 0.0, 0.0])
-cam.rotation_euler = (np.pi / 2, 0.0, np.pi / 2)
+humerus_mid = (np.array(arm.data.bones["upper_arm.R"].head_local) + np.array(arm.data.bones["upper_arm.R"].tail_local)) / 2
+cam.location = humerus_mid + np.array([0.0, -1.2, 0.0])  # in front: the character faces -Y
+cam.rotation_euler = (np.pi / 2, 0.0, 0.0)
 cam.data.lens = 50
 scene.camera = cam
 scene.render.engine = "BLENDER_WORKBENCH"
@@ -129,11 +146,39 @@ def _check(result):
     assert np.allclose(result["elbow_frames"], [1.0, 9.88, 13.0, 25.0])
     assert np.allclose(result["elbow_keys"], result["elbow_expected"], atol=1e-6)
     assert result["leg_from_recording"] < 1e-6
+    for bone in (
+        "spine",
+        "spine.003",
+        "spine.004",
+        "spine.006",
+        "shoulder.R",
+        "upper_arm.R",
+        "forearm.R",
+        "hand.R",
+        "thigh.L",
+        "shin.L",
+        "foot.L",
+        "toe.L",
+        "heel.02.L",
+    ):
+        assert bone in result["bones"], bone
+    assert not [b for b in result["bones"] if b.endswith(("_r", "_l"))]  # no OpenSim names left
+    assert all(result["facing"])
+    assert result["locks"]["shin.R"] == [False, True, True] and result["locks"]["toe.L"] == [True, True, True]
+    assert result["locks"]["forearm.R"].count(False) == 2
+    lo, hi, on = result["elbow_limit_deg"]
+    assert on and sorted([abs(lo), abs(hi)]) == pytest.approx(
+        [15.0, 155.0], abs=1e-3
+    )  # -10..160 from the 5 deg rest
+    # Euler per DoF, but the shoulder (a ball joint held 10 degrees out at rest) turns by quaternion
+    assert result["modes"]["upper_arm.R"] == "QUATERNION"
+    assert "QUATERNION" not in [m for b, m in result["modes"].items() if b != "upper_arm.R"]
     assert result["fk_error"] < 1e-4
     assert result["n_region"] > 10 and result["n_outside"] > 100
     assert result["region_change"] > 0.5
     assert result["outside_change"] < 1e-6
     assert result["colormap_error"] < 1e-4
+    assert result["biceps_groups"] == ["upper_arm.R"]  # the biceps' region lies on the upper arm
     assert result["red_pixels"]["1"] == 0
     assert result["red_pixels"]["13"] >= 5
 

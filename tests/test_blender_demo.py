@@ -1,6 +1,8 @@
-"""samples/run_demo.py with the bpy module (quick budgets): one solve gives the
-scene and the report, the saved .blend plays and renders on its own, and the
-ball-release preview shows the activation colours on the right arm."""
+"""samples/run_demo.py (the extension's operators/demo.py) with the bpy module
+(quick budgets): one solve gives the scene and the report, the saved .blend
+plays and renders on its own, the previews show the whole body, feet in
+frame, from the front and the side, and the ball-release preview shows the
+activation colours on the right arm."""
 
 from __future__ import annotations
 
@@ -20,6 +22,11 @@ def _warm(pixels: np.ndarray) -> np.ndarray:
     """Red, orange or yellow (the active end of the demo's colour map), not the grey body or purple."""
     r, g, b = pixels[:, 0], pixels[:, 1], pixels[:, 2]
     return (r > 0.45) & (r > g + 0.2) & (r > b + 0.1)
+
+
+def _coloured(pixels: np.ndarray) -> np.ndarray:
+    """Any colour of the map above rest (purple to yellow), not the grey body."""
+    return (pixels.max(axis=1) - pixels.min(axis=1)) > 0.15
 
 
 def _around(img: np.ndarray, points, half: int = 2) -> np.ndarray:
@@ -113,14 +120,25 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
     with Image.open(out / "preview.gif") as gif:  # every other frame of the replayed window
         assert gif.n_frames == len(range(manifest["frames"][0], manifest["frames"][1] + 1, 2))
 
-    # Warm colours on the right (throwing) arm at release; the left arm stays grey.
-    img = imread(shot["file"])[..., :3]
+    # Full body, feet in frame, from the front and the side
+    for p in manifest["previews"]:
+        for view in ("front", "side"):
+            feet = np.array(p[f"feet_pixels_{view}"])
+            assert (feet[:, 0] > 0).all() and (feet[:, 0] < 320).all(), (p["name"], view)
+            assert (feet[:, 1] > 0).all() and (feet[:, 1] < 240).all(), (p["name"], view)
+    # Warm colours on the right (throwing) arm at release; the left arm stays grey (front view).
+    img = imread(shot["file_front"])[..., :3]
     assert img.shape[:2] == (240, 320)
-    right = _warm(_around(img, shot["arm_pixels"]))
-    left = _warm(_around(img, shot["left_arm_pixels"]))
-    # (about 0.9 with these budgets; the torso never covers the throwing arm from this camera)
-    assert right.mean() > 0.5, f"{right.mean():.2f} of the right-arm pixels are warm"
-    assert left.mean() < 0.05, f"{left.mean():.2f} of the left-arm pixels are warm"
+    right_px = _around(img, shot["arm_pixels_front"])
+    left_px = _around(img, shot["left_arm_pixels_front"])
+    # the right arm is coloured by its muscles (purple to yellow), much of it warm; the left arm stays grey
+    assert _coloured(right_px).mean() > 0.5, (
+        f"{_coloured(right_px).mean():.2f} of the right-arm pixels are coloured"
+    )
+    assert _warm(right_px).mean() > 0.1, f"{_warm(right_px).mean():.2f} of the right-arm pixels are warm"
+    assert _coloured(left_px).mean() < 0.05, (
+        f"{_coloured(left_px).mean():.2f} of the left-arm pixels are coloured"
+    )
 
     # The saved file, opened WITHOUT the extension, still animates the colours.
     result = run_blender(
@@ -138,23 +156,29 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
             c = np.empty(4 * len(ev.vertices), dtype=np.float32)
             ev.color_attributes["synergy_activation"].data.foreach_get("color", c)
             cols.append(c)
-            elbow.append(list(arm.pose.bones["ulna_r"].rotation_euler))
+            elbow.append(list(arm.pose.bones["forearm.R"].rotation_euler))
         RESULT["colour_change"] = float(np.abs(cols[1] - cols[0]).max())
         RESULT["elbow_change"] = float(np.abs(np.array(elbow[1]) - np.array(elbow[0])).max())
         RESULT["registered"] = hasattr(bpy.types, "SYNERGY_OT_solve")
         RESULT["camera"] = scene.camera.name if scene.camera else ""
-        ball = []
-        for f in ({shot["frame"]}, {shot["frame"] + 1}):
+        ball, hand = [], []
+        for f in ({shot["frame"]}, {shot["frame"] + 4}):
             scene.frame_set(f)
-            ball.append(bpy.data.objects["DemoBall"].hide_render)
-        RESULT["ball_hidden"] = ball
+            ball.append(list(bpy.data.objects["SynergyBall"].matrix_world.translation))
+            pb = arm.pose.bones["hand.R"]
+            hand.append(list(arm.matrix_world @ pb.head.lerp(pb.tail, 0.8)))
+        RESULT["ball"], RESULT["hand"] = ball, hand
+        RESULT["markers"] = [m.name for m in scene.timeline_markers]
         """,
         tmp_path,
     )
     assert not result["registered"]
     assert result["colour_change"] > 0.01 and result["elbow_change"] > 0.01
-    assert result["camera"] == "DemoCamera"
-    assert result["ball_hidden"] == [False, True]  # in the hand at release, gone after
+    assert result["camera"] == "DemoCamera.side"
+    ball, hand = np.array(result["ball"]), np.array(result["hand"])
+    assert np.linalg.norm(ball[0] - hand[0]) < 1e-3  # in the hand at release
+    assert np.linalg.norm(ball[1] - hand[1]) > 0.05  # flying after it
+    assert "Ball Release" in result["markers"]
 
 
 @pytest.mark.blender
@@ -185,16 +209,8 @@ def test_solve_report_folder_refuses_a_foreign_folder(tmp_path):
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
 
 
-def _demo_module():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("run_demo", REPO / "samples" / "run_demo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # no bpy at import time
-    return module
-
-
-def test_r2_table_puts_the_paper_beside_each_model():
+@pytest.mark.blender
+def test_r2_table_puts_the_paper_beside_each_model(tmp_path):
     from synergy_addon.pipeline import PAPER_R2
 
     summary = {
@@ -207,7 +223,9 @@ def test_r2_table_puts_the_paper_beside_each_model():
         },
         "comparisons": {"5": {"r2": {"parameters": {"wrist_flexion_r": 0.5}, "coefficients": {}}}},
     }
-    lines = _demo_module().r2_lines(summary)
+    lines = run_blender(
+        f"from synergy_control.operators import demo\nRESULT['lines'] = demo.r2_lines({summary!r})", tmp_path
+    )["lines"]
     assert lines[0].split()[:6] == ["stage", "DoF", "N=2", "paper", "N=5", "paper"]
     rows = {line.split()[0]: line.split() for line in lines[1:]}
     assert rows["raw"] == ["raw", "wrist_flexion_r", "-3.5000", "-", "-", "-"]

@@ -67,7 +67,8 @@ def test_import_real_c3d_extract_save_reload(tmp_path):
         "triceps_long",
         "Trap_sup",
     ]
-    assert len(result["curve"]) == 2 and result["curve"][0] < result["curve"][1] <= 1.0
+    # the curve goes on past the chosen N (the shared extraction of the command line)
+    assert len(result["curve"]) >= 2 and result["curve"][0] < result["curve"][1] <= 1.0
     assert result["image"]
     assert not result["after_reset"]
     assert np.array_equal(np.array(result["reloaded_W"]), W)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bvh_synth import bvh_from_model
-from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
+from conftest import ARM_LIFTING_C3D, needs_arm_lifting
 from test_blender_support import run_blender
 
 from synergy_addon.character.skeleton import build_skeleton

@@ -71,7 +71,10 @@ def test_worker_thread_messages_cancel_and_errors(tmp_path):
         RESULT["invoke"] = list(bpy.ops.synergy.extract("INVOKE_DEFAULT"))
         RESULT["stored"] = "synergies" in bpy.context.scene["synergy_store"]
         RESULT["active_after"] = jobs.active_job() is None
-        RESULT["cancel_nothing"] = list(bpy.ops.synergy.cancel_job())
+        try:
+            RESULT["cancel_nothing"] = list(bpy.ops.synergy.cancel_job())
+        except RuntimeError as exc:  # greyed out: poll() says why
+            RESULT["cancel_nothing"] = str(exc)
         """.replace(
             "{c3d!r}",
             repr(str(__import__("conftest").ARM_LIFTING_C3D)),
@@ -88,7 +91,7 @@ def test_worker_thread_messages_cancel_and_errors(tmp_path):
     assert "ZeroDivisionError" in result["crash"]
     assert result["background"] is True
     assert result["invoke"] == ["FINISHED"] and result["stored"] and result["active_after"]
-    assert result["cancel_nothing"] == ["CANCELLED"]
+    assert "nothing is running" in result["cancel_nothing"]
 
 
 @pytest.mark.blender

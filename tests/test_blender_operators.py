@@ -18,6 +18,7 @@ COVERED = {
     "cancel_job": "test_blender_jobs",
     "window_add": "this file",
     "window_remove": "this file",
+    "windows_from_events": "test_blender_panels",
     "import_motion": "this file",
     "import_markers": "this file",
     "solve": "test_blender_solve",
@@ -26,6 +27,10 @@ COVERED = {
     "show_activation": "test_blender_solve",
     "export_results": "test_blender_solve",
     "export_config": "test_blender_solve",
+    "throw_at_target": "test_blender_throw",
+    "bone_map_save": "test_blender_import",
+    "bone_map_load": "test_blender_import",
+    "throw_resimulate": "test_blender_throw",
 }
 
 

@@ -11,9 +11,10 @@ import subprocess
 import sys
 import tomllib
 import zipfile
+from pathlib import Path
 
 import pytest
-from conftest import ARM_LIFTING_C3D, REPO, SAMPLES, needs_arm_lifting
+from conftest import ARM_LIFTING_C3D, REPO, needs_arm_lifting
 
 C3D = ARM_LIFTING_C3D
 
@@ -47,7 +48,9 @@ def test_zip_holds_the_extension_and_its_wheels(linux_zip):
     with zipfile.ZipFile(linux_zip) as z:
         names = z.namelist()
         manifest = tomllib.loads(z.read("blender_manifest.toml").decode())
-    assert "__init__.py" in names and "operators/jobs.py" in names and "synergy_addon/synergies/nmf.py" in names
+    assert (
+        "__init__.py" in names and "operators/jobs.py" in names and "synergy_addon/synergies/nmf.py" in names
+    )
     assert not [n for n in names if n.startswith(("tests/", "tools/", "samples/", ".venv"))]
     wheels = [n for n in names if n.endswith(".whl")]
     assert any("scipy-" in w for w in wheels) and any("mujoco_core-" in w for w in wheels)
@@ -100,3 +103,17 @@ os._exit(0)
     assert out["file"].startswith(installed) and out["operator_file"].startswith(installed)
     assert out["import"] == ["FINISHED"] and out["extract"] == ["FINISHED"]
     assert "scipy" in out["site"] and "mujoco" in out["site"]
+
+
+def test_macos_zip_takes_wheels_for_macos_12():
+    """The macOS zip bundles wheels that load on macOS 12 (scipy has a macOS 12 arm64 wheel beside its 14 one)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("build_extension", REPO / "tools" / "build_extension.py")
+    build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build)
+    assert build.PLATFORM_TAGS["macos-arm64"] == ["macosx_12_0_arm64"]
+    assert build._old_enough(Path("scipy-1.17.1-cp311-cp311-macosx_12_0_arm64.whl"))
+    assert build._old_enough(Path("mujoco_core-4.0.1-cp311-cp311-macosx_11_0_arm64.whl"))
+    # a cached macOS 14 wheel (what the earlier tags picked) is not reused
+    assert not build._old_enough(Path("scipy-1.17.1-cp311-cp311-macosx_14_0_arm64.whl"))

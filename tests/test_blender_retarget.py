@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_synth import bvh_from_model
+from bvh_synth import CMU_NAMES, bvh_from_model
 from test_blender_support import pythons, run_blender
 
 from synergy_addon.character.skeleton import build_skeleton
@@ -46,13 +46,20 @@ def solver_angles(t_sim: np.ndarray) -> np.ndarray:
     return np.vstack([0.9 + 0.4 * np.sin(4 * t_sim), 1.3 - 0.6 * t_sim, 0.25 * np.cos(5 * t_sim)])
 
 
+MIXAMO_NAMES = {seg: f"mixamorig:{name}" for seg, name in CMU_NAMES.items()}
+CASES = [pytest.param(p.values[0], CMU_NAMES, False, id=f"cmu-{p.id}", marks=p.marks) for p in pythons()] + [
+    pytest.param(pythons()[0].values[0], MIXAMO_NAMES, True, id="mixamo-fbx-bpy5.0")
+]
+
+
 @pytest.mark.blender
-@pytest.mark.parametrize("python", pythons())
-def test_apply_on_imported_bvh_armature(tmp_path, python):
+@pytest.mark.parametrize(("python", "names", "fbx"), CASES)
+def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
     skeleton = build_skeleton(1.8, 75.0)
     t, q = recorded_motion(skeleton)
     src = tmp_path / "tpose.bvh"
-    write_bvh(src, bvh_from_model(skeleton, q, rate_hz=RATE, t_pose=True))
+    write_bvh(src, bvh_from_model(skeleton, q, rate_hz=RATE, t_pose=True, names=names))
+    forearm = names["radius_r"]
     recorded = bvh_to_trajectory(read_bvh(src), skeleton=skeleton)
     t_sim = np.arange(T0, T1 + 1e-9, 0.001)
     q_sim = solver_angles(t_sim)
@@ -65,6 +72,18 @@ def test_apply_on_imported_bvh_armature(tmp_path, python):
         scene.render.fps, scene.render.fps_base = 100, 1.0
         s = scene.synergy
         RESULT["import"] = list(bpy.ops.synergy.import_motion(filepath={str(src)!r}))
+        if {fbx!r}:
+            # the Mixamo way: the same armature as an FBX, through Blender's FBX importer
+            bpy.ops.object.select_all(action="DESELECT")
+            s.armature.select_set(True)
+            bpy.context.view_layer.objects.active = s.armature
+            bpy.ops.export_scene.fbx(filepath={str(tmp_path / "mixamo.fbx")!r}, use_selection=True,
+                                     bake_anim=True, add_leaf_bones=False)
+            for o in list(bpy.data.objects):
+                bpy.data.objects.remove(o)
+            for a in list(bpy.data.actions):
+                bpy.data.actions.remove(a)
+            RESULT["import"] = list(bpy.ops.synergy.import_motion(filepath={str(tmp_path / "mixamo.fbx")!r}))
         arm = s.armature
         original = arm.animation_data.action
         def keys(action):
@@ -97,9 +116,9 @@ def test_apply_on_imported_bvh_armature(tmp_path, python):
         # an unmapped forearm is a report sentence and changes nothing
         action_before = arm.animation_data.action.name
         for d in s.dofs:
-            if d.bone == "RightForeArm":
+            if d.bone == {forearm!r}:
                 d.bone = ""
-        arm.data.bones["RightForeArm"].name = "bone_17"
+        arm.data.bones[{forearm!r}].name = "bone_17"
         try:
             bpy.ops.synergy.apply_result()
         except RuntimeError as exc:
@@ -121,18 +140,27 @@ def test_apply_on_imported_bvh_armature(tmp_path, python):
         want = np.interp(times, t_sim, q_sim[row])
         got = keyed.coordinate(dof)[j]
         assert np.max(np.abs(np.rad2deg(got - want))) < 0.1, dof
-    # everything else plays the recording (the other angles of the arm's joints included)
-    for dof in (
-        "shoulder_adduction_r",
-        "shoulder_rotation_r",
-        "pro_sup_r",
-        "wrist_deviation_r",
-        "hip_flexion_l",
-        "lumbar_bending",
-        "elbow_flexion_l",
-    ):
+        # the negative control: the recording's own angle there is degrees away from the solve's
+        assert np.max(np.abs(np.rad2deg(got - np.interp(times, t, recorded.coordinate(dof))))) > 1.0, dof
+    # everything else plays the recording (the other angles of the arm's joints included). Through an
+    # FBX the armature's rest pose is the FBX importer's (its bone rolls), so the recording measured on
+    # it is another one; there the muscle-driven DoF above are the check.
+    others = (
+        ()
+        if fbx
+        else (
+            "shoulder_adduction_r",
+            "shoulder_rotation_r",
+            "pro_sup_r",
+            "wrist_deviation_r",
+            "hip_flexion_l",
+            "lumbar_bending",
+            "elbow_flexion_l",
+        )
+    )
+    for dof in others:
         want = np.interp(times, t, recorded.coordinate(dof))
         got = keyed.coordinate(dof)[j]
         assert np.max(np.abs(np.rad2deg(got - want))) < 0.1, dof
-    assert "RightForeArm" not in result["unmapped"] and "radius_r" in result["unmapped"]
+    assert forearm not in result["unmapped"] and "radius_r" in result["unmapped"]
     assert "DoF table" in result["unmapped"] and result["action_after_error"]

@@ -66,10 +66,12 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
         dofs = meta["summary"]["dofs"]
         k, sign = character.joint_axes(arm, sk, "ulna_r")[0]
         fc = [f for f in animation.fcurves(arm.animation_data.action, arm)
-              if f.data_path == 'pose.bones["ulna_r"].rotation_euler' and f.array_index == k][0]
+              if f.data_path == 'pose.bones["forearm.R"].rotation_euler' and f.array_index == k][0]
         t_pick = np.array([t_sim[0], t_sim[0] + 0.5, t_sim[0] + 1.0])
         frames = animation.frames_for_times(t_pick, scene, t0_s=t_sim[0])
-        RESULT["elbow_keyed"] = (sign * animation.sample(fc, frames)).tolist()
+        from synergy_control.synergy_addon.character import rig
+        rest = rig.rest_pose(sk)[sk.dof_index("elbow_flexion_r")]  # channels hold the angle from the rest pose
+        RESULT["elbow_keyed"] = (sign * animation.sample(fc, frames) + rest).tolist()
         RESULT["elbow_sim"] = [float(np.interp(x, t_sim, q_sim[dofs.index("elbow_flexion_r")])) for x in t_pick]
         RESULT["frame_end"] = scene.frame_end
         body = s.body_mesh

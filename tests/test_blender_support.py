@@ -55,6 +55,74 @@ def emit():
 """
 
 
+# Code for a bpy script: ``scene_hash()`` is a digest of every datablock an
+# operator may touch (names, transforms, keys, modifiers, custom and scene
+# properties, the stored results, frame range and markers), so "the scene is
+# exactly as it was" is one comparison.
+SCENE_HASH = """
+import hashlib, json
+
+def _rna_values(struct, depth=0):
+    out = {}
+    for prop in struct.bl_rna.properties:
+        key = prop.identifier
+        if key == "rna_type":
+            continue
+        value = getattr(struct, key, None)
+        if prop.type == "COLLECTION":
+            out[key] = [_rna_values(item, depth + 1) for item in value] if depth < 2 else len(value)
+        elif prop.type == "POINTER":
+            out[key] = getattr(value, "name", None) if value is not None else None
+        elif getattr(prop, "is_array", False):
+            out[key] = [round(float(v), 6) for v in value]
+        else:
+            out[key] = repr(value)
+    return out
+
+def _custom(id_block):
+    return {k: repr(id_block[k].to_dict() if hasattr(id_block[k], "to_dict") else
+                    (list(id_block[k]) if hasattr(id_block[k], "__len__") and not isinstance(id_block[k], str) else id_block[k]))
+            for k in id_block.keys()}
+
+def scene_hash():
+    from synergy_control.operators import animation
+    data = {}
+    for coll in ("objects", "meshes", "armatures", "actions", "materials", "node_groups", "images",
+                 "cameras", "lights", "collections"):
+        data[coll] = sorted(b.name for b in getattr(bpy.data, coll))
+    for obj in bpy.data.objects:
+        ad = obj.animation_data
+        data["obj:" + obj.name] = {
+            "matrix": [round(v, 6) for row in obj.matrix_world for v in row],
+            "parent": obj.parent.name if obj.parent else None,
+            "action": ad.action.name if ad and ad.action else None,
+            "nla": [t.name for t in ad.nla_tracks] if ad else [],
+            "modifiers": [(m.name, m.type, m.show_viewport, m.show_render) for m in obj.modifiers],
+            "materials": [(sl.link, sl.material.name if sl.material else None) for sl in obj.material_slots],
+            "custom": _custom(obj),
+        }
+    for action in bpy.data.actions:
+        keys = []
+        for obj in bpy.data.objects:
+            for fc in animation.fcurves(action, obj):
+                co = [0.0] * (2 * len(fc.keyframe_points))
+                fc.keyframe_points.foreach_get("co", co)
+                keys.append((obj.name, fc.data_path, fc.array_index, [round(v, 6) for v in co]))
+        data["action:" + action.name] = sorted(keys)
+    for mesh in bpy.data.meshes:
+        data["mesh:" + mesh.name] = (len(mesh.vertices), sorted(a.name for a in mesh.attributes))
+    scene = bpy.context.scene
+    data["scene"] = {
+        "frames": [scene.frame_start, scene.frame_end, scene.render.fps, scene.render.fps_base],
+        "markers": [(m.name, m.frame) for m in scene.timeline_markers],
+        "camera": scene.camera.name if scene.camera else None,
+        "custom": _custom(scene),
+        "synergy": _rna_values(scene.synergy),
+    }
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()
+"""
+
+
 def run_blender(code: str, tmp_path: Path, python: str | None = None, timeout: float = 240, env=None) -> dict:
     """Run ``code`` after registering the extension; return the dict it put in RESULT."""
     pkgdir = tmp_path / "pkg"
@@ -149,6 +217,10 @@ def test_panels_draw_in_background(tmp_path):
                         data, prop = args[0], args[1]
                         if prop not in data.bl_rna.properties:
                             raise AttributeError(f"no property {prop} on {data}")
+                    if name == "prop_search":
+                        for data, prop in ((args[0], args[1]), (args[2], args[3])):
+                            if prop not in data.bl_rna.properties:
+                                raise AttributeError(f"no property {prop} on {data}")
                     if name == "template_list":
                         data, prop = args[2], args[3]
                         if prop not in data.bl_rna.properties:
@@ -160,6 +232,8 @@ def test_panels_draw_in_background(tmp_path):
                     if name == "icon":
                         return 0
                     return _Layout() if name in ("row", "column", "box", "split") else None
+                def __setattr__(self, name, value):
+                    object.__setattr__(self, name, value)
                 return call
 
         class _Fake:
@@ -178,6 +252,10 @@ def test_panels_draw_in_background(tmp_path):
         synergies.store_synergies(scene, res)
         synergies.plot_image(res)
         store.put(scene, "results", {"stages": ["raw"], "summary": {}})
+        bpy.context.window_manager.synergy_job.message = "a refusal that the main panel shows on two lines or more"
+        from synergy_control.operators import character
+        from synergy_control.synergy_addon.character.skeleton import build_skeleton
+        scene.synergy.armature = character.build_armature(build_skeleton(1.8, 75.0))
         row = scene.synergy.r2.add()
         row.name, row.stage, row.r2, row.paper_r2 = "elbow_flexion_r", "raw", 0.5, 0.9
         m = scene.synergy.muscles.add()
@@ -195,4 +273,4 @@ def test_panels_draw_in_background(tmp_path):
     )
     for case in ("empty", "full"):
         assert result[case]["errors"] == [], result[case]["errors"]
-        assert len(result[case]["drawn"]) == 6
+        assert len(result[case]["drawn"]) == 10

@@ -130,7 +130,7 @@ def test_bts_mv_channels_in_volts(shared_data):
     np.testing.assert_allclose(c.analogs.data[i, :30], (analog - offset) * gain * 1e-3, rtol=1e-12)
     emg = read_emg(path)
     assert emg.channels == [ch for ch in c.analogs.channels if "Platform" not in ch and ch[0] not in "FM"]
-    assert len(emg.channels) == 8 and all(u == "mV" for u in emg.units)
+    assert len(emg.channels) == 8 and all(u == "V" for u in emg.units)  # relabelled once converted
     assert not any(ch.startswith(("Fx", "Fz", "Mx")) for ch in emg.channels)
     assert 1e-5 < np.abs(emg.data).max() < 5e-3  # volts, not millivolts
 
@@ -303,3 +303,125 @@ def test_writer_refuses_markers_and_analogs_out_of_step(tmp_path):
     late = Recording(analogs.channels, analogs.rate_hz, analogs.data, start_time_s=0.5)
     with pytest.raises(InputError, match="must start together"):
         write_c3d(tmp_path / "x.c3d", markers, late)
+
+
+# ------------------------------------------------------------ damaged files (issue: nothing silent)
+
+
+@pytest.fixture
+def c3d_bytes(tmp_path) -> bytes:
+    markers, analogs, events = _synthetic()
+    write_c3d(tmp_path / "good.c3d", markers, analogs, events)
+    return (tmp_path / "good.c3d").read_bytes()
+
+
+def _read_mutated(tmp_path, data: bytes, reader=read_c3d):
+    path = tmp_path / "bad.c3d"
+    path.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        return reader(path)
+
+
+@pytest.mark.parametrize("block", [0, 1, 2])
+def test_data_start_inside_the_header_uses_the_headers_copy(tmp_path, c3d_bytes, block):
+    from mutate import set_c3d_number
+
+    good = _read_mutated(tmp_path, c3d_bytes)
+    bad = set_c3d_number(c3d_bytes, "POINT:DATA_START", block)
+    path = tmp_path / "ds.c3d"
+    path.write_bytes(bad)
+    with pytest.warns(SynergyWarning, match=f"POINT:DATA_START is {block}.*header's copy"):
+        c = read_c3d(path)
+    # the same numbers as the undamaged file (it used to read the parameters as EMG)
+    np.testing.assert_array_equal(c.analogs.data, good.analogs.data)
+    np.testing.assert_array_equal(np.isnan(c.markers.positions), np.isnan(good.markers.positions))
+    # negative control: with the header's copy damaged too there is nothing to trust
+    from mutate import set_header_word
+
+    with pytest.raises(InputError, match="the data must start after the parameter section"):
+        _read_mutated(tmp_path, set_header_word(bad, 9, block))
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("ANALOG:RATE", float("inf"), "field 'ANALOG:RATE': item 1 is inf"),
+        ("ANALOG:RATE", 1e9, "ANALOG:RATE.*must be from 0.01 to 100000 Hz"),
+        ("ANALOG:RATE", -1000.0, "ANALOG:RATE.*must be from 0.01 to 100000 Hz"),
+        ("POINT:RATE", float("nan"), "POINT:RATE': item 1 is nan"),
+        ("POINT:USED", 0, "POINT:USED': is 0 but the header's point count"),
+        ("POINT:USED", 32767, "POINT:USED': is 32767 but the header's point count"),
+        ("POINT:USED", -1, "POINT:USED': is 65535 but the header's point count"),
+        ("ANALOG:USED", 0, "ANALOG:USED': is 0 but the header's analog samples per frame"),
+        (
+            "POINT:SCALE",
+            0.1,
+            "POINT:SCALE': is 0.1 but the header's scale .* 16-bit integers, the other 32-bit floats",
+        ),
+        ("ANALOG:GEN_SCALE", 0.0, "ANALOG:GEN_SCALE': is 0"),
+    ],
+)
+def test_damaged_fields_are_refused_by_name(tmp_path, c3d_bytes, key, value, message):
+    from mutate import set_c3d_number
+
+    for reader in (read_c3d, read_emg):
+        with pytest.raises(InputError, match=message) as err:
+            _read_mutated(tmp_path, set_c3d_number(c3d_bytes, key, value), reader)
+        assert "bad.c3d" in str(err.value) and "cut short" not in str(err.value)
+
+
+@pytest.mark.parametrize("key", ["ANALOG:OFFSET", "ANALOG:SCALE", "POINT:USED"])
+def test_numbers_stored_as_text_are_refused(tmp_path, c3d_bytes, key):
+    from mutate import set_c3d_type
+
+    with pytest.raises(InputError, match=f"'{key}': is stored as text"):
+        _read_mutated(tmp_path, set_c3d_type(c3d_bytes, key, -1))
+
+
+def test_absurd_volts_and_positions_are_refused(tmp_path):
+    markers, analogs, _ = _synthetic()
+    analogs.data[1, 123] = 1e34
+    write_c3d(tmp_path / "v.c3d", markers, analogs)
+    with pytest.raises(
+        InputError, match=r"channel 'Triceps', t = 0.323 s: a sample of 1e\+34 V is outside -100 to 100 V"
+    ):
+        read_c3d(tmp_path / "v.c3d")
+    markers, analogs, _ = _synthetic()
+    markers.positions[7, 0, 2] = 1e30
+    write_c3d(tmp_path / "p.c3d", markers, analogs)
+    with pytest.raises(
+        InputError, match="channel 'RSHO'.*marker position of 1e\\+30 m is outside -1000 to 1000 m"
+    ):
+        read_c3d(tmp_path / "p.c3d")
+    # negative control: 10 V and 100 m are read
+    markers, analogs, _ = _synthetic()
+    analogs.data[1, 123], markers.positions[7, 0, 2] = 10.0, 100.0
+    write_c3d(tmp_path / "ok.c3d", markers, analogs)
+    c = read_c3d(tmp_path / "ok.c3d")
+    assert c.analogs.data[1, 123] == pytest.approx(10.0) and c.markers.positions[7, 0, 2] == pytest.approx(
+        100.0
+    )
+
+
+def test_more_data_than_declared_is_refused(tmp_path, c3d_bytes):
+    from mutate import set_c3d_number, set_header_word
+
+    # the frame counts say 10 frames of the 40 the file holds: the counts are damaged, not the file cut
+    bad = set_header_word(set_c3d_number(c3d_bytes, "POINT:FRAMES", 10), 5, 30)
+    bad = set_c3d_number(bad, "TRIAL:ACTUAL_END_FIELD", 30)
+    with pytest.raises(InputError, match="30 frames more than the 10 frames"):
+        _read_mutated(tmp_path, bad)
+
+
+def test_emg_format_of_the_config_picks_the_reader(tmp_path, c3d_bytes):
+    path = tmp_path / "trial.bin"
+    path.write_bytes(c3d_bytes)
+    with pytest.raises(InputError, match="unknown file type '.bin'"):
+        read_emg(path, channels=["Biceps"])
+    rec = read_emg(path, channels=["Biceps"], format="c3d")
+    assert rec.channels == ["Biceps"] and rec.rate_hz == 1000.0
+    with pytest.raises(InputError, match="unknown EMG format 'xls'"):
+        read_emg(path, format="xls")
+    with pytest.raises(InputError, match="trial.bin"):
+        read_emg(path, format="mat")  # the wrong reader: a clean refusal naming the file

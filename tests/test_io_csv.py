@@ -63,9 +63,9 @@ def test_pyomeca_csv_agrees_with_c3d(shared_data):
 def test_nexus_bad_section(tmp_path):
     p = tmp_path / "bad.csv"
     p.write_text("Devices\n1000\n,,EMG\nFrame,Sub Frame,Biceps\n,,V\n1,0,abc\n")
-    with pytest.raises(InputError, match="'abc' in column 3 is not a number") as err:
+    with pytest.raises(InputError, match="'abc' is not a number") as err:
         read_nexus_csv(p)
-    assert "bad.csv" in str(err.value) and "line 6" in str(err.value)
+    assert "bad.csv" in str(err.value) and "line 6" in str(err.value) and "channel 'Biceps'" in str(err.value)
     p.write_text("Devices\nfast\n")
     with pytest.raises(InputError, match="no rate row"):
         read_nexus_csv(p)
@@ -137,9 +137,10 @@ def test_plain_csv_bad_cells(tmp_path):
         read_plain_csv(p)
     assert "channel 'Biceps'" in str(err.value)
     p.write_text("time,Biceps\n0,1\n0.1,x\n")
-    with pytest.raises(InputError, match="'x' in column 2 is not a number") as err:
+    with pytest.raises(InputError, match="'x' is not a number") as err:
         read_plain_csv(p)
-    assert "row 3" in str(err.value)
+    # the channel is named, not its column number
+    assert "row 3" in str(err.value) and "channel 'Biceps'" in str(err.value)
     p.write_text("time,Biceps,Triceps\n0,1,2\n0.1,3\n0.2,4,5\n")
     with pytest.raises(InputError, match="2 values for 3 columns"):
         read_plain_csv(p)
@@ -272,3 +273,67 @@ def test_nan_cells_are_reported_once(tmp_path):
     said = [str(w.message) for w in caught if "NaN" in str(w.message)]
     assert len(said) == 1 and "'Biceps' has 1 empty or NaN cells, the first in row 3" in said[0]
     assert np.isnan(rec.data[0, 1])
+
+
+# --- damaged rows and absurd values (one sentence naming the file, the row and the channel)
+
+
+def test_stray_separator_is_refused_not_shifted(tmp_path):
+    p = tmp_path / "stray.csv"
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,,3,4\n0.002,5,6\n")
+    with pytest.raises(InputError, match=r"row 3.*4 values for 3 columns \(a stray ','"):
+        read_plain_csv(p)
+    p.write_text("time,Biceps,Triceps\n0,1,2,\n0.001,3,4,\n")  # trailing separators are no shift
+    np.testing.assert_allclose(read_plain_csv(p).data, [[1, 3], [2, 4]])
+
+
+def test_absurd_volts_and_infinity_are_refused(tmp_path):
+    p = tmp_path / "v.csv"
+    p.write_text("time,Biceps (uV),Triceps (uV)\n0,1,2\n0.001,1e40,3\n0.002,5,6\n")
+    with pytest.raises(
+        InputError, match=r"channel 'Biceps', t = 0.001 s: a sample of 1e\+34 V is outside -100 to 100 V"
+    ):
+        read_plain_csv(p)
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,inf,3\n0.002,5,6\n")
+    with pytest.raises(InputError, match="channel 'Biceps'.*sample of inf"):
+        read_plain_csv(p)
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,,3\n0.002,5,6\n")  # negative control: a gap is a gap
+    with pytest.warns(SynergyWarning, match="empty or NaN"):
+        assert np.isnan(read_plain_csv(p).data[0, 1])
+    # unit-less columns are volts: read as such, and refused as EMG above 100 V
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,5000,3\n0.002,5,6\n")
+    assert read_plain_csv(p).data[0, 1] == 5000.0
+    with pytest.raises(InputError, match="5000 V is outside -100 to 100 V.*mV or uV"):
+        read_emg(p, channels=["Biceps"])
+
+
+def test_absurd_rates_are_refused(tmp_path):
+    p = tmp_path / "r.csv"
+    p.write_text("time,Biceps\n0,1\n1e-300,2\n2e-300,3\n")
+    with pytest.raises(InputError, match="must be from 0.01 to 100000 Hz"):
+        read_plain_csv(p)
+    p.write_text("Biceps\n1\n2\n")
+    with pytest.raises(InputError, match="rate_hz.*inf"):
+        read_plain_csv(p, rate_hz=float("inf"))
+
+
+def test_last_row_without_line_end_is_dropped(tmp_path):
+    p = tmp_path / "cut.csv"
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,3,4\n0.002,5,6\n0.003,7,8.2")  # maybe 8.25 before the cut
+    with pytest.warns(SynergyWarning, match="cut short"):
+        rec = read_plain_csv(p)
+    assert rec.n_samples == 3
+    p.write_text("time,Biceps,Triceps\n0,1,2\n0.001,3,4\n0.002,5,6\n0.003,7,8.2\n")  # negative control
+    assert read_plain_csv(p).n_samples == 4
+
+
+def test_nexus_bad_sub_frames_and_rates(tmp_path):
+    p = tmp_path / "n.csv"
+    p.write_text("Devices\n1e300\n,,EMG\nFrame,Sub Frame,Biceps\n,,V\n1,0,0.1\n1,1,0.2\n")
+    with pytest.raises(InputError, match="Devices rate.*must be from 0.01 to 100000 Hz"):
+        read_nexus_csv(p)
+    p.write_text("Devices\n1000\n,,EMG\nFrame,Sub Frame,Biceps\n,,V\n1,,0.1\n1,,0.2\n")
+    assert read_nexus_csv(p).analogs.n_samples == 2  # an empty Sub Frame column is one sub-frame
+    p.write_text("Devices\n1000\n,,EMG\nFrame,Sub Frame,Biceps\n,,V\n1,0,0.1\n1,0.5,0.2\n")
+    with pytest.raises(InputError, match="Sub Frame"):
+        read_nexus_csv(p)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import scipy.io
@@ -85,3 +87,34 @@ def test_bad_mat_files(tmp_path):
     (tmp_path / "g.mat").write_bytes(b"garbage" * 50)
     with pytest.raises(InputError, match="not a readable MATLAB"):
         read_mat(tmp_path / "g.mat")
+
+
+@pytest.mark.parametrize(
+    "start, shown", [("abc", "'abc'"), (np.zeros(0), "empty"), (np.array([1.0, 2.0]), "[1.0, 2.0]")]
+)
+def test_start_time_that_is_not_one_number_is_refused(tmp_path, start, shown):
+    path = tmp_path / "s.mat"
+    scipy.io.savemat(path, {"data": np.ones((2, 50)) * 1e-3, "fs": 1000.0, "start_time_s": start})
+    with pytest.raises(InputError, match=f"field 'start_time_s': is {re.escape(shown)}"):
+        read_mat(path)
+    scipy.io.savemat(path, {"data": np.ones((2, 50)) * 1e-3, "fs": 1000.0, "start_time_s": 2.5})
+    assert read_mat(path).start_time_s == 2.5  # negative control
+
+
+def test_absurd_samples_and_rates_are_refused(tmp_path):
+    path = tmp_path / "v.mat"
+    data = np.ones((2, 50)) * 1e-3
+    data[1, 7] = 1e34
+    scipy.io.savemat(path, {"data": data, "fs": 1000.0})
+    with pytest.raises(InputError, match=r"channel 'ch2', t = 0.007 s: a sample of 1e\+34 V"):
+        read_mat(path)
+    data[1, 7] = np.inf
+    scipy.io.savemat(path, {"data": data, "fs": 1000.0})
+    with pytest.raises(InputError, match="sample of inf"):
+        read_mat(path)
+    data[1, 7] = np.nan  # a gap: read
+    scipy.io.savemat(path, {"data": data, "fs": 1e300})
+    with pytest.raises(InputError, match="field 'fs'.*must be from 0.01 to 100000 Hz"):
+        read_mat(path)
+    scipy.io.savemat(path, {"data": data, "fs": 1000.0})
+    assert np.isnan(read_mat(path).data[1, 7])

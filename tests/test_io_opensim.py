@@ -158,9 +158,8 @@ def test_bad_opensim_files(tmp_path):
         read_mot(p)
     assert "x.mot" in str(err.value)
     p.write_text("endheader\ntime\tq\n0\t1\n0.1\tabc\n")
-    with pytest.raises(InputError, match="'abc' in column 'q' is not a number") as err:
+    with pytest.raises(InputError, match="channel 'q', field 'line 4': 'abc' is not a number"):
         read_mot(p)
-    assert "line 4" in str(err.value)
     p.write_text("endheader\ntime\tq\n0.1\t1\n0.1\t2\n")
     with pytest.raises(InputError, match="times must increase"):
         read_mot(p)
@@ -207,3 +206,75 @@ def test_table_cut_short_mid_row(tmp_path):
     with pytest.warns(SynergyWarning, match="holds 2 complete rows"):
         traj = read_mot(p)
     np.testing.assert_allclose(traj.values, [[np.pi / 2, np.pi / 4], [1.0, 2.0]])
+
+
+# --- damaged tables: gaps, absurd values, late starts
+
+
+@pytest.mark.parametrize("cell, shown", [("", "empty or NaN"), ("nan", "empty or NaN"), ("inf", "inf")])
+def test_mot_cells_without_a_number_are_refused(tmp_path, cell, shown):
+    p = tmp_path / "gap.mot"
+    p.write_text(
+        "Coordinates\nversion=1\nnRows=3\nnColumns=3\ninDegrees=yes\nendheader\n"
+        f"time\telbow_flexion_r\tpelvis_tx\n0\t10\t0.1\n0.01\t{cell}\t0.1\n0.02\t12\t0.1\n"
+    )
+    with pytest.raises(InputError, match=f"channel 'elbow_flexion_r', field 'line 9': the cell is {shown}"):
+        read_mot(p)
+    with pytest.raises(InputError, match="has no gaps"):
+        read_sto_recording(p)
+
+
+def test_mot_absurd_values_and_flags_are_refused(tmp_path):
+    head = "Coordinates\nversion=1\nnRows=2\nnColumns=3\ninDegrees={}\nendheader\ntime\telbow_flexion_r\tpelvis_tx\n"
+    p = tmp_path / "big.mot"
+    p.write_text(head.format("yes") + "0\t1e300\t0.1\n0.01\t12\t0.1\n")
+    with pytest.raises(InputError, match="channel 'elbow_flexion_r'.*coordinate of 1e\\+300 degrees"):
+        read_mot(p)
+    p.write_text(head.format("yes") + "0\t10\t5000\n0.01\t12\t0.1\n")
+    with pytest.raises(InputError, match="channel 'pelvis_tx'.*5000 m is outside -1000 to 1000 m"):
+        read_mot(p)
+    p.write_text(head.format("maybe") + "0\t10\t0.1\n0.01\t12\t0.1\n")
+    with pytest.raises(InputError, match="inDegrees is 'maybe'; it must be yes or no"):
+        read_mot(p)
+    p.write_text(head.format("yes") + "0\t10\t0.1\n1e-300\t12\t0.1\n")
+    with pytest.raises(InputError, match="must be from 0.01 to 100000 Hz"):
+        read_mot(p)
+
+
+def test_late_start_keeps_a_distinct_time_column(tmp_path):
+    """A .mot starting at t = 1e9 s: the written times used to repeat (9 significant digits)."""
+    from synergy_addon.io.plain_csv import write_csv
+
+    t = 1e9 + np.arange(50) / 100.0
+    p = tmp_path / "late.mot"
+    lines = [f"{ti!r}\t{k}" for k, ti in enumerate(t)]
+    p.write_text(
+        "Coordinates\nnRows=50\nnColumns=2\ninDegrees=yes\nendheader\ntime\telbow_flexion_r\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    traj = read_mot(p)
+    assert traj.start_time_s == 1e9 and traj.rate_hz == pytest.approx(100.0)
+    write_mot(tmp_path / "out.mot", traj)
+    write_csv(tmp_path / "out.csv", traj.names, traj.values, traj.rate_hz, traj.start_time_s)
+    again = read_mot(tmp_path / "out.mot")
+    csv_t = np.loadtxt(tmp_path / "out.csv", delimiter=",", skiprows=1)[:, 0]
+    for times in (again.time_s, csv_t):
+        assert np.all(np.diff(times) > 0) and np.allclose(times, t, rtol=0, atol=1e-6)
+    # negative control: the nine digits the writers used keep 1e9 s at 100 Hz apart no more
+    assert len(set(f"{ti:.9g}" for ti in t)) < len(t)
+
+
+def test_trc_damaged_rate_and_values(tmp_path):
+    from synergy_addon.io.opensim import read_trc
+
+    m = MarkerRecording(["A"], 100.0, np.ones((3, 1, 3)))
+    write_trc(tmp_path / "m.trc", m)
+    text = (tmp_path / "m.trc").read_text()
+    (tmp_path / "r.trc").write_text(text.replace("100\t100\t3", "0\t0\t3", 1))
+    with pytest.raises(InputError, match="DataRate"):
+        read_trc(tmp_path / "r.trc")
+    (tmp_path / "v.trc").write_text(text.replace("\t1000\t1000\t1000", "\t1000\tinf\t1000", 1))
+    with pytest.raises(InputError, match="channel 'A'.*marker position of inf m"):
+        read_trc(tmp_path / "v.trc")
+    assert read_trc(tmp_path / "m.trc").n_frames == 3  # negative control

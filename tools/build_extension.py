@@ -31,12 +31,16 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 # pip --platform tags per Blender platform (newest first is not required:
-# pip takes any of them).
+# pip takes any of them). macOS: a tag stands for that version and older ones,
+# so macosx_12_0 gives wheels that load on macOS 12 and later (scipy's own
+# macosx_12_0 wheel, not its macOS 14 one). There is no Intel-Mac zip:
+# mujoco-core 4.0.1 publishes no macOS x86_64 wheel.
 PLATFORM_TAGS = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
     "windows-x64": ["win_amd64"],
-    "macos-arm64": ["macosx_14_0_arm64", "macosx_12_0_arm64", "macosx_11_0_arm64"],
+    "macos-arm64": ["macosx_12_0_arm64"],
 }
+MACOS_MAX = (12, 0)  # the oldest macOS the zip supports: no cached wheel may need a newer one
 BUNDLED = ("scipy", "mujoco-core")
 
 
@@ -106,8 +110,14 @@ def download_wheels(platform: str, cache: Path) -> list[Path]:
 
 def _find_wheel(folder: Path, name: str, version: str) -> Path | None:
     stem = name.replace("-", "_")
-    found = sorted(folder.glob(f"{stem}-{version}-*.whl"))
+    found = [w for w in sorted(folder.glob(f"{stem}-{version}-*.whl")) if _old_enough(w)]
     return found[0] if found else None
+
+
+def _old_enough(wheel: Path) -> bool:
+    """False for a macOS wheel that needs a macOS newer than ``MACOS_MAX`` (an earlier cache's)."""
+    m = re.search(r"macosx_(\d+)_(\d+)_", wheel.name)
+    return m is None or (int(m.group(1)), int(m.group(2))) <= MACOS_MAX
 
 
 def copy_sources(build: Path) -> None:
