@@ -59,6 +59,21 @@ class ConfigError(InputError):
     """A configuration value or key is invalid."""
 
 
+class OutputError(InputError):
+    """An output cannot be written (no permission, full disk, folder held by another run...).
+
+    The message names the folder; nothing half-written is left behind.
+    """
+
+
+class UsageError(SynergyError):
+    """The command line was used wrongly (options that exclude each other...): exit status 2."""
+
+
+class Terminated(BaseException):
+    """The process was asked to stop (SIGTERM): raised from the signal handler so that cleanup runs."""
+
+
 class SolverError(SynergyError):
     """A computation failed (unstable simulation, optimiser failure...)."""
 

@@ -43,7 +43,8 @@ import numpy as np
 
 from ..errors import InputError, SynergyWarning, nearest, unknown_name_message
 from ..recording import JointTrajectory, MarkerRecording, Recording
-from .c3d import C3DFile, read_c3d, unit_to_volts, write_c3d
+from .c3d import C3DFile, read_c3d, unit_to_volts
+from .c3d_write import write_c3d
 
 __all__ = [
     "C3DFile",
@@ -224,6 +225,10 @@ def is_emg_label(label: str, description: str = "") -> bool:
         return False
     if "emg" in label.lower():
         return True
+    from ..synergies.channels import clinical_muscle
+
+    if clinical_muscle(label) is not None:  # LREC, RVAS, R_DELA ...
+        return True
     for w in _words(label):
         w_alpha = re.sub(r"\d+$", "", w)
         if w in MUSCLE_ABBREVIATIONS or w_alpha in MUSCLE_ABBREVIATIONS:
@@ -311,7 +316,9 @@ def pick_emg_channels(
             warnings.warn(msg, SynergyWarning, stacklevel=3)
         rows = [i for i in rows if i not in unused]
         if not rows:
-            listed = ", ".join(rec.channels[:20]) or "none"
+            from ..synergies.channels import listed as _listed
+
+            listed = _listed(rec.channels)
             raise InputError(
                 f"no EMG channel found (labels with 'EMG' or a muscle name, not all zeros); channels in the "
                 f"file: {listed}. Name the channels to use explicitly",
@@ -375,7 +382,12 @@ def _find(name: str, labels: list[str], shorts: list[str]) -> int | None:
 
 
 def _check_channels(rec: Recording, units: list[str]) -> None:
-    """Warn about non-voltage units and NaN samples of the selected channels."""
+    """Refuse EMG beyond MAX_ABS_VOLTS; warn about non-voltage units and NaN samples of the selected channels."""
+    from .limits import check_volts
+
+    check_volts(
+        rec.data, rec.channels, units, path=rec.source or None, rate_hz=rec.rate_hz, start_s=rec.start_time_s
+    )
     where = rec.source or "recording"
     # "1" marks dimensionless activations/excitations (OpenSim), which are expected
     odd = [
@@ -431,12 +443,34 @@ def _sniff(path: Path) -> str:
     )
 
 
+# [emg] format values -> reader
+EMG_FORMAT_KINDS = {
+    "c3d": "c3d",
+    "csv": "csv",
+    "nexus_csv": "nexus",
+    "sto": "opensim",
+    "mot": "opensim",
+    "mat": "mat",
+}
+
+
+def _format_kind(format: str, path: Path) -> str:
+    if format not in EMG_FORMAT_KINDS:
+        raise InputError(
+            f"unknown EMG format '{format}'; use auto or one of {', '.join(EMG_FORMAT_KINDS)}",
+            path=path,
+            field="emg.format",
+        )
+    return EMG_FORMAT_KINDS[format]
+
+
 def read_emg(
     path: str | os.PathLike,
     channels: list[str] | tuple[str, ...] | None = None,
     *,
     rate_hz: float | None = None,
     time_column: str | None = None,
+    format: str = "auto",
     **options,
 ) -> Recording:
     """Read raw EMG from any supported file, in volts, ``(n_channels, n_samples)``.
@@ -451,6 +485,8 @@ def read_emg(
             or rate variable.
         time_column: name of the time column of a plain CSV (auto-detected
             otherwise).
+        format: "auto" (from the extension and content) or the reader to use whatever the
+            extension: "c3d", "csv", "nexus_csv", "sto", "mot", "mat" (the config's ``[emg] format``).
         options: passed to the reader (``variable=`` for .mat files).
 
     Raises:
@@ -460,7 +496,7 @@ def read_emg(
     path = Path(path)
     if not path.is_file():
         raise InputError("no such file; check the path", path=path)
-    kind = _sniff(path)
+    kind = _sniff(path) if format == "auto" else _format_kind(format, path)
     allowed = {"csv": {"columns"}, "mat": {"variable"}}.get(kind, set())
     unknown = sorted(set(options) - allowed)
     if unknown:
@@ -502,7 +538,11 @@ def read_emg(
             path=path,
         )
     by_label = kind in ("c3d", "nexus")
-    return pick_emg_channels(rec, descriptions, channels, by_label=by_label, copy=False)
+    from ..synergies.channels import relabel_units, screen_channels
+
+    # the samples are volts now: say so; channels picked automatically are screened for quality
+    out = relabel_units(pick_emg_channels(rec, descriptions, channels, by_label=by_label, copy=False))
+    return screen_channels(out)[0] if channels is None else out
 
 
 def read_markers(path: str | os.PathLike) -> MarkerRecording:

@@ -1,39 +1,47 @@
-"""File helpers shared by the writers: atomic writes, text decoding."""
+"""File helpers shared by the readers and writers: text decoding, time digits; atomic writes (from outputs)."""
 
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from ..errors import InputError
+from ..outputs import write_bytes_atomic, write_text_atomic
+
+__all__ = ["cut_mid_line", "note", "read_text", "time_digits", "write_bytes_atomic", "write_text_atomic"]
 
 
-def write_bytes_atomic(path: str | os.PathLike, payload: bytes) -> None:
-    """Write ``payload`` to a temporary file beside ``path``, then move it into place.
+def time_digits(time_s) -> int:
+    """Significant digits that keep consecutive times distinct: 9, more for late starts (t = 1e9 s at 100 Hz)."""
+    import numpy as np
 
-    A failure never leaves a half-written file under the destination name.
+    t = np.asarray(time_s, dtype=float)
+    if t.size < 2:
+        return 9
+    step = float(np.min(np.abs(np.diff(t)))) or 1.0
+    span = float(np.max(np.abs(t))) or step
+    # digits to the step's place, plus three below it so the step itself reads back to 0.1 %
+    return int(min(17, max(9, np.ceil(np.log10(max(span / step, 1.0))) + 4)))
+
+
+def note(notes: list[str], message: str, stacklevel: int = 3) -> None:
+    """Say ``message`` twice: in the recording's ``notes`` and as a :class:`SynergyWarning`."""
+    import warnings
+
+    from ..errors import SynergyWarning
+
+    notes.append(message)
+    warnings.warn(message, SynergyWarning, stacklevel=stacklevel + 1)
+
+
+def cut_mid_line(text: str) -> bool:
+    """True when ``text`` does not end with a line end: its last line may be cut inside a number.
+
+    Every writer of these formats ends its files with a newline, so a last
+    data row without one is dropped (with a warning) rather than read with a
+    number that may have lost its last digits.
     """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError("the destination folder does not exist; create it first", path=folder)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Atomic text write (UTF-8, newlines as given)."""
-    write_bytes_atomic(path, text.encode("utf-8"))
+    return bool(text) and not text.endswith(("\n", "\r"))
 
 
 def read_text(path: str | os.PathLike) -> str:

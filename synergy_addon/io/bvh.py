@@ -26,7 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SynergyWarning
-from ._files import read_text, write_text_atomic
+from ._files import cut_mid_line, read_text, write_text_atomic
+from .limits import (
+    MAX_ABS_ANGLE_DEG,
+    MAX_ABS_POSITION_M,
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    check_values,
+)
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
@@ -252,6 +259,7 @@ def read_bvh(path: str | PathLike) -> BVHFile:
     values[:, rot] = np.radians(values[:, rot])
     bvh = BVHFile(joints=joints, frame_time_s=frame_time, motion=values, source=str(path), notes=notes)
     bvh.length_unit_m = guess_length_unit(bvh)
+    _check_motion_values(bvh)
     return bvh
 
 
@@ -277,9 +285,12 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
     def number(idx: int, what: str) -> float:
         tok, line = tokens[idx] if idx < len(tokens) else ("end of file", tokens[-1][1])
         try:
-            return float(tok)
+            x = float(tok)
         except ValueError:
             raise InputError(f"line {line}: expected a number for {what}, found '{tok}'", path=path) from None
+        if not np.isfinite(x):
+            raise InputError(f"line {line}: {what} is '{tok}'; it must be a finite number", path=path)
+        return x
 
     while i < len(tokens):
         tok, line = tokens[i]
@@ -326,7 +337,7 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
         elif key == "CHANNELS":
             if current is None or in_end_site:
                 raise InputError(f"line {line}: CHANNELS outside a joint", path=path)
-            n = int(number(i + 1, "the channel count"))
+            n = _channel_count(tokens, i + 1, path)
             joint = joints[current]
             names = [t for t, _ in tokens[i + 2 : i + 2 + n]]
             for t, ln in tokens[i + 2 : i + 2 + n]:
@@ -353,6 +364,40 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
     if not joints:
         raise InputError("the hierarchy has no ROOT joint", path=path)
     return joints
+
+
+def _channel_count(tokens: list[tuple[str, int]], idx: int, path: Path) -> int:
+    """The number after CHANNELS: a whole number from 0 to 6 (three positions, three rotations)."""
+    tok, line = tokens[idx] if idx < len(tokens) else ("end of file", tokens[-1][1])
+    if not tok.isdigit() or int(tok) > len(CHANNEL_NAMES):
+        raise InputError(
+            f"line {line}: the channel count is '{tok}'; it must be a whole number from 0 to {len(CHANNEL_NAMES)}",
+            path=path,
+            field="CHANNELS",
+        )
+    return int(tok)
+
+
+def _check_motion_values(bvh: BVHFile) -> None:
+    """Refuse offsets and positions beyond MAX_ABS_POSITION_M and rotations beyond MAX_ABS_ANGLE_DEG."""
+    unit = bvh.length_unit_m
+    for j in bvh.joints:
+        for off in (j.offset, j.end_site):
+            if off is not None and np.max(np.abs(off)) * unit > MAX_ABS_POSITION_M:
+                raise InputError(
+                    f"joint '{j.name}' has an OFFSET of {np.max(np.abs(off)):g} file units "
+                    f"({np.max(np.abs(off)) * unit:g} m); offsets must lie within {MAX_ABS_POSITION_M:g} m",
+                    path=bvh.source,
+                    field="OFFSET",
+                )
+    names = [f"{j.name} {c}" for j in bvh.joints for c in j.channels]
+    rot = _rotation_columns(bvh.joints)
+    pos = np.setdiff1d(np.arange(bvh.motion.shape[1]), rot)
+    deg = np.degrees(bvh.motion[:, rot])
+    check_values(deg, path=bvh.source, limit=MAX_ABS_ANGLE_DEG, unit="degrees", names=[names[c] for c in rot],
+                 kind="rotation", axis_rows=False)  # fmt: skip
+    check_values(bvh.motion[:, pos] * unit, path=bvh.source, limit=MAX_ABS_POSITION_M, unit="m",
+                 names=[names[c] for c in pos], kind="position", axis_rows=False)  # fmt: skip
 
 
 def _parse_motion(body: str, path: Path, n_channels: int, first_line: int):
@@ -383,14 +428,26 @@ def _parse_motion(body: str, path: Path, n_channels: int, first_line: int):
             )
     if n_frames is None or frame_time is None:
         raise InputError("the MOTION section lacks 'Frames:' or 'Frame Time:'", path=path)
-    if not np.isfinite(frame_time) or frame_time <= 0:
-        raise InputError(f"'Frame Time:' must be positive seconds, got {frame_time}", path=path)
+    if n_frames < 1:
+        raise InputError(f"'Frames:' is {n_frames}; the file must hold at least one frame", path=path,
+                         field="Frames")  # fmt: skip
+    if not 1 / MAX_RATE_HZ <= frame_time <= 1 / MIN_RATE_HZ:
+        raise InputError(
+            f"'Frame Time:' is {frame_time:g}; it must be positive seconds, from {1 / MAX_RATE_HZ:g} to "
+            f"{1 / MIN_RATE_HZ:g} s ({MAX_RATE_HZ:g} to {MIN_RATE_HZ:g} frames per second)",
+            path=path,
+            field="Frame Time",
+        )
     rows = []
     for offset, line in enumerate(lines[k:]):
         parts = line.split()
         if not parts:
             continue
         lineno = first_line + k + offset
+        if offset == len(lines[k:]) - 1 and cut_mid_line(body):
+            # no line end: the file was cut short, maybe inside a number
+            notes.append(f"line {lineno}: the last frame has no line end (the file was cut short); dropped")
+            break
         if len(parts) != n_channels:
             if len(rows) < n_frames and offset == len(lines[k:]) - 1:
                 notes.append(f"line {lineno}: last frame has {len(parts)} of {n_channels} values; dropped")
@@ -402,6 +459,8 @@ def _parse_motion(body: str, path: Path, n_channels: int, first_line: int):
             rows.append([float(p) for p in parts])
         except ValueError:
             raise InputError(f"line {lineno}: non-numeric motion value", path=path, frame=len(rows)) from None
+    if not rows:
+        raise InputError(f"'Frames:' promises {n_frames} frames but no line of values follows", path=path)
     if len(rows) < n_frames:
         notes.append(
             f"the header promises {n_frames} frames but the file has {len(rows)}; read what is there"

@@ -31,6 +31,15 @@ from ..errors import InputError
 from ..recording import Recording
 from ._files import write_bytes_atomic
 from .c3d import unit_to_volts
+from .limits import (
+    MAX_ABS_SAMPLE,
+    MAX_ABS_TIME_S,
+    check_array_size,
+    check_number,
+    check_rate,
+    check_values,
+    check_volts,
+)
 from .opensim import rate_from_times
 
 DATA_KEYS = ("data", "emg", "EMG", "signals", "samples", "values", "X")
@@ -89,9 +98,22 @@ def read_mat(
         variable: name of the struct holding the fields, if not the only one.
         rate_hz: the rate in Hz when the file has neither a rate nor a time vector.
     """
+    path = str(path)
+    fields, where = _locate(_load(path), variable, path)
+    data, names = _samples(fields, where, path)
+    rate, start = _rate_and_start(fields, where, data.shape[1], rate_hz, path)
+    units = _units(fields, data, names)
+    # NaN marks a gap (MATLAB's missing value); infinity and absurd numbers are damage
+    check_volts(data, names, units, path=path, rate_hz=rate, start_s=start)
+    check_values(data, path=path, limit=MAX_ABS_SAMPLE, unit="", names=names, rate_hz=rate, start_s=start)
+    rec = Recording(names, rate, data, start_time_s=start, source=path, units=units)
+    return rec.select(channels) if channels is not None else rec
+
+
+def _load(path: str) -> dict:
+    """The variables of the file, or InputError saying what to do (HDF5, damaged, too large)."""
     from scipy.io import loadmat
 
-    path = str(path)
     try:
         with open(path, "rb") as fh:
             head = fh.read(128)
@@ -104,9 +126,10 @@ def read_mat(
             "save(filename, ..., '-v7')",
             path=path,
         )
+    _check_declared_sizes(path)
     try:
         # squeeze_me: MATLAB's 1x1 scalars and 1xN cell arrays come out as scalars and vectors
-        contents = loadmat(path, squeeze_me=True, struct_as_record=True, chars_as_strings=True)
+        return loadmat(path, squeeze_me=True, struct_as_record=True, chars_as_strings=True)
     except NotImplementedError:
         raise InputError(
             "this MATLAB file version cannot be read (7.3/HDF5?); re-save it with save(filename, ..., '-v7')",
@@ -114,6 +137,10 @@ def read_mat(
         ) from None
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError... for damaged files
         raise InputError(f"not a readable MATLAB .mat file ({exc})", path=path) from None
+
+
+def _locate(contents: dict, variable: str | None, path: str) -> tuple[dict, str]:
+    """The fields holding the recording (top level or a struct's) and a phrase naming where they are."""
     fields = _fields(contents)
     where = "the file's variables"
     if variable is not None:
@@ -122,16 +149,21 @@ def read_mat(
 
             structs = [k for k, v in fields.items() if _is_struct(v)]
             raise InputError(unknown_name_message("struct", variable, structs), path=path)
-        fields, where = _fields(fields[variable]), f"struct '{variable}'"
-    elif _pick(fields, DATA_KEYS)[0] is None:
+        return _fields(fields[variable]), f"struct '{variable}'"
+    if _pick(fields, DATA_KEYS)[0] is None:
         structs = [k for k, v in fields.items() if _is_struct(v)]
         if len(structs) == 1:
-            fields, where = _fields(fields[structs[0]]), f"struct '{structs[0]}'"
-        elif len(structs) > 1:
+            return _fields(fields[structs[0]]), f"struct '{structs[0]}'"
+        if len(structs) > 1:
             raise InputError(
                 f"several structs ({', '.join(structs)}) and no data variable; say which with variable=",
                 path=path,
             )
+    return fields, where
+
+
+def _samples(fields: dict, where: str, path: str) -> tuple[np.ndarray, list[str]]:
+    """The ``(n_channels, n_samples)`` matrix and the channel names."""
     dkey, data = _pick(fields, DATA_KEYS)
     if dkey is None:
         raise InputError(
@@ -169,6 +201,13 @@ def read_mat(
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise InputError("the channel name appears more than once", path=path, channel=dup[0])
+    return data, names
+
+
+def _rate_and_start(
+    fields: dict, where: str, n_samples: int, rate_hz: float | None, path: str
+) -> tuple[float, float]:
+    """The rate (Hz) from a rate variable, a uniform time vector or ``rate_hz``; the start (s)."""
     rkey, rate = _pick(fields, RATE_KEYS)
     tkey, time = _pick(fields, TIME_KEYS)
     start = 0.0
@@ -178,9 +217,14 @@ def read_mat(
         except (TypeError, ValueError, IndexError):
             raise InputError("the rate is not a number", path=path, field=rkey) from None
     elif tkey is not None:
-        time = np.asarray(time, dtype=float).ravel()
-        if time.size != data.shape[1] or time.size < 2:
-            raise InputError(f"{time.size} times for {data.shape[1]} samples", path=path, field=tkey)
+        try:
+            time = np.asarray(time, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise InputError("the time vector is not numbers", path=path, field=tkey) from None
+        if not np.all(np.isfinite(time)):
+            raise InputError("the time vector holds NaN or infinity", path=path, field=tkey)
+        if time.size != n_samples or time.size < 2:
+            raise InputError(f"{time.size} times for {n_samples} samples", path=path, field=tkey)
         dt = np.diff(time)
         step = float(np.median(dt))
         if step <= 0 or np.any(np.abs(dt - step) > max(0.01 * step, 1e-9)):
@@ -194,12 +238,17 @@ def read_mat(
             f"no sampling rate in {where} (looked for {', '.join(RATE_KEYS)} or a time vector); give rate_hz",
             path=path,
         )
+    rate = check_rate(rate, path=path, field=rkey or tkey or "rate_hz")
     if rate_hz is not None and abs(rate_hz - rate) > 1e-6 * rate:
         raise InputError(f"the file says {rate:g} Hz but rate_hz={rate_hz:g} Hz was asked", path=path)
-    if not np.isfinite(rate) or rate <= 0:
-        raise InputError(f"the sampling rate is {rate} Hz; it must be positive", path=path, field=rkey)
     if "start_time_s" in fields:
-        start = float(np.asarray(fields["start_time_s"], dtype=float).ravel()[0])
+        start = _scalar_field(fields["start_time_s"], "start_time_s", path)
+    check_number(start, path=path, field="start_time_s", low=-MAX_ABS_TIME_S, high=MAX_ABS_TIME_S, unit="s")
+    return rate, start
+
+
+def _units(fields: dict, data: np.ndarray, names: list[str]) -> list[str]:
+    """Each channel's unit; channels in mV or uV are converted to volts in place."""
     units = ["V"] * len(names)
     if "units" in fields:
         try:
@@ -214,8 +263,29 @@ def read_mat(
                 if f is not None:
                     data[i] *= f
             units = units_in
-    rec = Recording(names, rate, data, start_time_s=start, source=path, units=units)
-    return rec.select(channels) if channels is not None else rec
+    return units
+
+
+def _scalar_field(value, name: str, path: str) -> float:
+    """A real scalar of the file (``start_time_s``); InputError when text, empty or not one number."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiu" or arr.size != 1:
+        shown = repr(arr.tolist())[:30] if arr.size else "empty"
+        raise InputError(f"is {shown}; it must be one number (seconds)", path=path, field=name)
+    return float(arr.ravel()[0])
+
+
+def _check_declared_sizes(path: str) -> None:
+    """Refuse, before loading, variables whose declared size exceeds the memory budget (a compressed file
+    can declare a matrix far larger than itself)."""
+    from scipy.io import whosmat
+
+    try:
+        variables = whosmat(path)
+    except Exception:  # a damaged file: loadmat below says so in its own words
+        return
+    for name, shape, _ in variables:
+        check_array_size(float(np.prod([float(d) for d in shape])), path=path, what=f"variable '{name}'")
 
 
 def write_mat(path: str | os.PathLike, recording: Recording) -> None:

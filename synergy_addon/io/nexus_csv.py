@@ -20,8 +20,9 @@ import numpy as np
 
 from ..errors import InputError, SynergyWarning
 from ..recording import MarkerRecording, Recording
-from ._files import read_text
+from ._files import cut_mid_line, read_text
 from .c3d import LENGTH_FACTORS, unit_to_volts
+from .limits import MAX_ABS_POSITION_M, MAX_ABS_SAMPLE, MAX_RATE_HZ, check_rate, check_values, check_volts
 
 
 @dataclass
@@ -61,9 +62,17 @@ def _spans(names_row: list[str], n: int) -> list[str]:
     return out
 
 
-def _numbers(rows: list[list[str]], n_cols: int, path: str, first_line: int) -> np.ndarray:
+def _numbers(rows: list[list[str]], names: list[str], path: str, first_line: int) -> np.ndarray:
+    """The samples below a section's header; ``names`` are the column (channel) names."""
+    n_cols = len(names)
     out = np.full((len(rows), n_cols), np.nan)
     for i, cells in enumerate(rows):
+        if len(cells) > n_cols and any(cells[n_cols:]):
+            raise InputError(
+                f"{len(cells)} values for {n_cols} columns (a stray separator?); the export is damaged",
+                path=path,
+                field=f"line {first_line + i}",
+            )
         for j in range(min(n_cols, len(cells))):
             c = cells[j]
             if c:
@@ -71,9 +80,9 @@ def _numbers(rows: list[list[str]], n_cols: int, path: str, first_line: int) -> 
                     out[i, j] = float(c)
                 except ValueError:
                     raise InputError(
-                        f"'{c}' in column {j + 1} is not a number; the file is damaged or not a Nexus CSV export",
+                        f"'{c}' is not a number; the file is damaged or not a Nexus CSV export",
                         path=path,
-                        frame=None,
+                        channel=names[j] or f"column {j + 1}",
                         field=f"line {first_line + i}",
                     ) from None
     return out
@@ -106,9 +115,21 @@ def _rate(rows: list[list[str]], section: str, path: str) -> float:
         raise InputError(
             f"the {section} section has no rate row (a number in Hz under the section name)", path=path
         ) from None
-    if not np.isfinite(rate) or rate <= 0:
-        raise InputError(f"the {section} section's rate is {rate} Hz; it must be positive", path=path)
-    return rate
+    return check_rate(rate, path=path, field=f"{section} rate")
+
+
+def _sub_frames(column: np.ndarray, path: str) -> int:
+    """Sub-frames per frame from the Sub Frame column (0, 1, ... n-1)."""
+    finite = column[np.isfinite(column)]
+    if finite.size == 0:
+        return 1
+    top = float(finite.max())
+    if top < 0 or top != int(top) or top + 1 > MAX_RATE_HZ:
+        raise InputError(
+            f"the Sub Frame column reaches {top:g}; sub-frames are whole numbers from 0", path=path,
+            channel="Sub Frame",
+        )  # fmt: skip
+    return int(top) + 1
 
 
 def _unique(names: list[str], notes: list[str], what: str, path: str) -> list[str]:
@@ -150,14 +171,19 @@ def read_nexus_csv(path: str | os.PathLike) -> NexusCSV:
             "no 'Devices' or 'Trajectories' section; this is not a Vicon Nexus CSV export", path=path
         )
     markers = None
+
+    def cut(line0: int, rows: list) -> bool:
+        # the section ends the file and its last line has no line end: it may be cut inside a number
+        return cut_mid_line(text) and line0 + len(rows) == len(raw_lines) and len(rows) > 4
+
     if "Trajectories" in sections:
         line0, rows = sections["Trajectories"]
-        markers = _trajectories(rows, line0, path, notes)
+        markers = _trajectories(rows, line0, path, notes, cut(line0, rows))
     analogs, descriptions = None, []
     if "Devices" in sections:
         line0, rows = sections["Devices"]
         analogs, descriptions = _devices(
-            rows, line0, path, notes, None if markers is None else markers.rate_hz
+            rows, line0, path, notes, None if markers is None else markers.rate_hz, cut(line0, rows)
         )
     return NexusCSV(analogs, markers, descriptions, notes)
 
@@ -179,11 +205,13 @@ def _header(rows: list[list[str]], section: str, path: str) -> tuple[list[str], 
     return names_row, chan_row[:n_cols], units_row, n_cols
 
 
-def _devices(rows, line0, path, notes, frame_rate: float | None) -> tuple[Recording, list[str]]:
+def _devices(
+    rows, line0, path, notes, frame_rate: float | None, cut: bool = False
+) -> tuple[Recording, list[str]]:
     rate = _rate(rows, "Devices", path)
     names_row, chan_row, units_row, n_cols = _header(rows, "Devices", path)
     devices = _spans(names_row, n_cols)
-    data = _numbers(rows[4:], n_cols, path, line0 + 5)
+    data = _numbers(rows[4:], chan_row, path, line0 + 5)
     if data.shape[0] == 0:
         raise InputError("the Devices section has no samples", path=path)
     has_sub = chan_row[1].lower().replace(" ", "") == "subframe"
@@ -198,7 +226,7 @@ def _devices(rows, line0, path, notes, frame_rate: float | None) -> tuple[Record
             samples[i] *= factor
     frame0 = data[0, 0] if np.isfinite(data[0, 0]) else 1.0
     sub0 = data[0, 1] if has_sub and np.isfinite(data[0, 1]) else 0.0
-    n_sub = int(np.nanmax(data[:, 1])) + 1 if has_sub else 1
+    n_sub = _sub_frames(data[:, 1], path) if has_sub else 1
     if n_sub > 1 and frame_rate is not None and abs(rate - frame_rate) <= 1e-9 * rate:
         # some exports write the frame rate over the Devices: the sub-frames then give the analog rate
         msg = (
@@ -207,12 +235,16 @@ def _devices(rows, line0, path, notes, frame_rate: float | None) -> tuple[Record
         )
         notes.append(msg)
         rate = rate * n_sub
+    rate = check_rate(rate, path=path, field="Devices rate")
     point_rate = rate / n_sub
     start = (frame0 - 1.0) / point_rate + sub0 / rate
+    check_volts(samples, labels, units, path=path, rate_hz=rate, start_s=start)
+    check_values(samples, path=path, limit=MAX_ABS_SAMPLE, unit="(file unit)", names=labels, rate_hz=rate,
+                 start_s=start)  # fmt: skip
     # a file cut short ends in a row with fewer cells than the channel row
     rec_notes = list(notes)
     lengths = [len(r) for r in rows[4:]]
-    if lengths and lengths[-1] < n_cols and all(n >= n_cols for n in lengths[:-1]):
+    if lengths and (lengths[-1] < n_cols or cut) and all(n >= n_cols for n in lengths[:-1]):
         got = samples.shape[1] - 1
         msg = (
             f"{path}: the last Devices row (line {line0 + 4 + len(lengths)}) is incomplete (the file was cut "
@@ -221,11 +253,15 @@ def _devices(rows, line0, path, notes, frame_rate: float | None) -> tuple[Record
         rec_notes.append(msg)
         warnings.warn(msg, SynergyWarning, stacklevel=3)
         samples = samples[:, :got]
+        if got == 0:
+            raise InputError(
+                "the Devices section holds no complete sample (the file was cut short)", path=path
+            )
     rec = Recording(labels, rate, samples, start_time_s=start, source=path, units=units, notes=rec_notes)
     return rec, devices[first_col:]
 
 
-def _trajectories(rows, line0, path, notes) -> MarkerRecording:
+def _trajectories(rows, line0, path, notes, cut: bool = False) -> MarkerRecording:
     rate = _rate(rows, "Trajectories", path)
     names_row, chan_row, units_row, n_cols = _header(rows, "Trajectories", path)
     blocks = _spans(names_row, n_cols)
@@ -242,9 +278,16 @@ def _trajectories(rows, line0, path, notes) -> MarkerRecording:
         raise InputError(
             f"marker unit '{unit}' is not a length unit (mm, cm or m)", path=path, field="units row"
         )
-    data = _numbers(rows[4:], n_cols, path, line0 + 5)
+    if cut:
+        msg = f"{path}: the last Trajectories row (line {line0 + len(rows)}) has no line end (the file was cut short); it was dropped"
+        notes.append(msg)
+        warnings.warn(msg, SynergyWarning, stacklevel=3)
+        rows = rows[:-1]
+    data = _numbers(rows[4:], chan_row, path, line0 + 5)
     xyz = data[:, first_col : first_col + 3 * n_markers].reshape(-1, n_markers, 3) * factor
     frame0 = data[0, 0] if data.shape[0] and np.isfinite(data[0, 0]) else 1.0
+    check_values(xyz, path=path, limit=MAX_ABS_POSITION_M, unit="m", names=labels, rate_hz=rate,
+                 start_s=(frame0 - 1.0) / rate, kind="marker position", axis_rows=False)  # fmt: skip
     return MarkerRecording(
         labels, rate, xyz, start_time_s=(frame0 - 1.0) / rate, source=path, notes=list(notes)
     )

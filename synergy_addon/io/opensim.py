@@ -26,8 +26,18 @@ import numpy as np
 
 from ..errors import InputError, SynergyWarning
 from ..recording import JointTrajectory, MarkerRecording, Recording
-from ._files import read_text, write_text_atomic
+from ._files import cut_mid_line, read_text, time_digits, write_text_atomic
 from .c3d import LENGTH_FACTORS
+from .limits import (
+    MAX_ABS_ANGLE_DEG,
+    MAX_ABS_POSITION_M,
+    MAX_ABS_SAMPLE,
+    MAX_ABS_TIME_S,
+    check_array_size,
+    check_number,
+    check_rate,
+    check_values,
+)
 
 _TRANSLATION = re.compile(r"(^t[xyz]$|_t[xyz]$|translation)", re.IGNORECASE)
 _NOT_ANGLE = re.compile(r"(force|torque|moment|_v[xyz]$|_p[xyz]$|_[fm][xyz]$)", re.IGNORECASE)
@@ -56,15 +66,51 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[list[str], np.ndarray, 
             plus ``"name"`` (first line) and ``"text"`` (free text lines).
     """
     path = str(path)
-    lines = read_text(path).splitlines()
+    raw_text = read_text(path)
+    lines = raw_text.splitlines()
     end = next((i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader"), None)
     if end is None:
         raise InputError(
             "no 'endheader' line; this is not an OpenSim .sto/.mot file (or its header is damaged)", path=path
         )
+    header = _header(lines[:end])
+    body = [(i, ln) for i, ln in enumerate(lines[end + 1 :], start=end + 2) if ln.strip()]
+    if not body:
+        raise InputError("no column names after 'endheader'", path=path)
+    delimiter = _delimiter(header, body[0][1])
+    cols = _columns(body[0], delimiter, path)
+    n_cols = len(cols)
+    if len(body) >= 2:
+        last = _split_row(body[-1][1], delimiter)
+        # a last row without its line end may have lost digits as well as cells
+        if (len(last) < n_cols and len(body[-1][1].split()) < n_cols) or cut_mid_line(raw_text):
+            # a file cut short mid-row: the complete rows are kept (and the nRows check says so)
+            header["cut_row"] = f"line {body[-1][0]} is incomplete and was dropped"
+            body = body[:-1]
+    rows = _rows(body[1:], delimiter, cols, path)
+    _check_counts(header, rows.shape[0], n_cols, path)
+    if rows.shape[0] == 0:
+        raise InputError("the table has no rows", path=path)
+    time = rows[:, 0]
+    if np.isnan(time).any():
+        bad = int(np.argmax(np.isnan(time)))
+        raise InputError("empty time cell", path=path, field=f"line {body[bad + 1][0]}")
+    _refuse_gaps(rows, cols, [ln for ln, _ in body[1:]], path)
+    if rows.shape[0] > 1 and np.any(np.diff(time) <= 0):
+        bad = int(np.argmax(np.diff(time) <= 0)) + 1
+        raise InputError(
+            f"time goes from {time[bad - 1]:.6g} s to {time[bad]:.6g} s; times must increase",
+            path=path,
+            field=f"line {body[bad + 1][0]}",
+        )
+    return cols[1:], time, rows[:, 1:], header
+
+
+def _header(lines: list[str]) -> dict[str, str]:
+    """The ``key=value`` pairs (keys lower-cased), the first line as "name", free text as "text"."""
     header: dict[str, str] = {"name": "", "text": ""}
     text = []
-    for i, ln in enumerate(lines[:end]):
+    for i, ln in enumerate(lines):
         s = ln.strip()
         if "=" in s and " " not in s.split("=", 1)[0]:
             k, v = s.split("=", 1)
@@ -74,49 +120,54 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[list[str], np.ndarray, 
         elif s:
             text.append(s)
     header["text"] = "\n".join(text)
-    body = [(i, ln) for i, ln in enumerate(lines[end + 1 :], start=end + 2) if ln.strip()]
-    if not body:
-        raise InputError("no column names after 'endheader'", path=path)
-    name_line = body[0][1]
+    return header
+
+
+def _delimiter(header: dict[str, str], name_line: str) -> str | None:
     delim = header.get("delimiter")
     if delim in ("\\t", "tab"):
-        delimiter: str | None = "\t"
-    elif delim:
-        delimiter = delim
-    elif "\t" in name_line:
-        delimiter = "\t"
-    elif "," in name_line:
-        delimiter = ","
-    else:
-        delimiter = None
-    cols = [c for c in _split_row(name_line, delimiter)]
+        return "\t"
+    if delim:
+        return delim
+    if "\t" in name_line:
+        return "\t"
+    return "," if "," in name_line else None
+
+
+def _columns(name_row: tuple[int, str], delimiter: str | None, path: str) -> list[str]:
+    """The column names, ``time`` first, each once."""
+    cols = [c for c in _split_row(name_row[1], delimiter)]
     while cols and not cols[-1]:
         cols.pop()
     if not cols or cols[0].lower() != "time":
         raise InputError(
             f"the first column is '{cols[0] if cols else ''}', not 'time'; OpenSim tables start with a time column",
             path=path,
-            field=f"line {body[0][0]}",
+            field=f"line {name_row[0]}",
         )
-    names = cols[1:]
-    dup = sorted({n for n in names if names.count(n) > 1})
+    dup = sorted({n for n in cols[1:] if cols[1:].count(n) > 1})
     if dup:
         raise InputError("the column appears more than once; rename one of them", path=path, channel=dup[0])
+    return cols
+
+
+def _rows(body: list[tuple[int, str]], delimiter: str | None, cols: list[str], path: str) -> np.ndarray:
+    """The numbers, ``(n_rows, n_columns)``; NaN where a cell is empty."""
     n_cols = len(cols)
-    if len(body) > 2:
-        last = _split_row(body[-1][1], delimiter)
-        if len(last) < n_cols and len(body[-1][1].split()) < n_cols:
-            # a file cut short mid-row: the complete rows are kept (and the nRows check says so)
-            header["cut_row"] = f"line {body[-1][0]} is incomplete and was dropped"
-            body = body[:-1]
-    rows = np.full((len(body) - 1, n_cols), np.nan)
-    for r, (lineno, ln) in enumerate(body[1:]):
+    rows = np.full((len(body), n_cols), np.nan)
+    for r, (lineno, ln) in enumerate(body):
         cells = _split_row(ln, delimiter)
         # whitespace-padded tab files may carry leading blanks in the first cell only
         if delimiter == "\t" and len(cells) < n_cols:
             cells = ln.split()
         if len(cells) < n_cols:
             raise InputError(f"{len(cells)} values for {n_cols} columns", path=path, field=f"line {lineno}")
+        if any(c.strip() for c in cells[n_cols:]):
+            raise InputError(
+                f"{len(cells)} values for {n_cols} columns (a stray separator?)",
+                path=path,
+                field=f"line {lineno}",
+            )
         for j in range(n_cols):
             c = cells[j].strip()
             if not c:
@@ -125,8 +176,13 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[list[str], np.ndarray, 
                 rows[r, j] = float(c)
             except ValueError:
                 raise InputError(
-                    f"'{c}' in column '{cols[j]}' is not a number", path=path, field=f"line {lineno}"
+                    f"'{c}' is not a number", path=path, channel=cols[j], field=f"line {lineno}"
                 ) from None
+    return rows
+
+
+def _check_counts(header: dict[str, str], n_rows: int, n_cols: int, path: str) -> None:
+    """nColumns must match; fewer rows than nRows (or a row cut short) is said in a warning."""
     if "ncolumns" in header:
         try:
             promised_cols = int(header["ncolumns"])
@@ -142,32 +198,35 @@ def read_opensim_table(path: str | os.PathLike) -> tuple[list[str], np.ndarray, 
         try:
             promised = int(header["nrows"])
         except ValueError:
-            promised = rows.shape[0]
-        if rows.shape[0] < promised:
+            promised = n_rows
+        if n_rows < promised:
             msg = (
-                f"{path}: the header promises nRows={promised} but the file holds {rows.shape[0]} complete rows "
-                f"(it was cut short); the {rows.shape[0]} rows present were read"
+                f"{path}: the header promises nRows={promised} but the file holds {n_rows} complete rows "
+                f"(it was cut short); the {n_rows} rows present were read"
             )
             header["truncated"] = msg
-            warnings.warn(msg, SynergyWarning, stacklevel=2)
+            warnings.warn(msg, SynergyWarning, stacklevel=3)
     if "cut_row" in header and "truncated" not in header:
-        msg = f"{path}: {header['cut_row']} (the file was cut short); the {rows.shape[0]} complete rows were read"
+        msg = f"{path}: {header['cut_row']} (the file was cut short); the {n_rows} complete rows were read"
         header["truncated"] = msg
-        warnings.warn(msg, SynergyWarning, stacklevel=2)
-    if rows.shape[0] == 0:
-        raise InputError("the table has no rows", path=path)
-    time = rows[:, 0]
-    if np.isnan(time).any():
-        bad = int(np.argmax(np.isnan(time)))
-        raise InputError("empty time cell", path=path, field=f"line {body[bad + 1][0]}")
-    if rows.shape[0] > 1 and np.any(np.diff(time) <= 0):
-        bad = int(np.argmax(np.diff(time) <= 0)) + 1
+        warnings.warn(msg, SynergyWarning, stacklevel=3)
+
+
+def _refuse_gaps(rows: np.ndarray, cols: list[str], linenos: list[int], path: str) -> None:
+    """Refuse empty, NaN and infinite cells (OpenSim tables have no gaps) and times beyond MAX_ABS_TIME_S."""
+    bad = ~np.isfinite(rows)
+    bad[:, 0] |= np.abs(np.nan_to_num(rows[:, 0])) > MAX_ABS_TIME_S
+    if bad.any():
+        r, j = (int(i) for i in np.argwhere(bad)[0])
+        what = "empty or NaN" if np.isnan(rows[r, j]) else f"{rows[r, j]:g}"
+        allowed = f"a time within {MAX_ABS_TIME_S:g} s" if j == 0 else "a finite number"
         raise InputError(
-            f"time goes from {time[bad - 1]:.6g} s to {time[bad]:.6g} s; times must increase",
+            f"the cell is {what}; an OpenSim table has no gaps and each cell must be {allowed}: fill the "
+            "gap or remove the row",
             path=path,
-            field=f"line {body[bad + 1][0]}",
+            channel=cols[j],
+            field=f"line {linenos[r]}",
         )
-    return names, time, rows[:, 1:], header
 
 
 COMMON_RATES = (
@@ -203,6 +262,8 @@ def _uniform(
 ) -> tuple[float, float, np.ndarray, list[str]]:
     """Rate, start and ``(n_columns, n_samples)`` values on a uniform grid (resampled if needed)."""
     notes: list[str] = []
+    if rate_hz is not None:
+        rate_hz = check_rate(rate_hz, path=path, field="rate_hz")
     if time.size < 2:
         if rate_hz is None:
             raise InputError("a single row: the rate cannot be read; give rate_hz", path=path)
@@ -212,13 +273,18 @@ def _uniform(
     # printed times jitter in their last digit (Static Optimization's -2e-7 start): 1% of a step is uniform
     uniform = np.all(np.abs(dt - step) <= max(0.01 * step, 1e-9))
     if uniform and rate_hz is None:
-        return rate_from_times(time), float(time[0]), values.T.copy(), notes
+        rate = check_rate(rate_from_times(time), path=path, field="time step (rate)")
+        return rate, float(time[0]), values.T.copy(), notes
     if rate_hz is not None:
         rate = float(rate_hz)
     else:
         # a common rate at or above the median step's, so that no detail is lost
         rate = next((r for r in COMMON_RATES if r >= (1.0 - 1e-6) / step), 1.0 / step)
+        rate = check_rate(rate, path=path, field="time step (rate)")
     n = int(np.floor((time[-1] - time[0]) * rate + 1e-9)) + 1
+    # a time column with one long pause would make a grid far larger than the file
+    check_array_size(n * values.shape[1], path=path, what=f"a uniform grid at {rate:g} Hz over {time[-1] - time[0]:g} s",
+                     hint="check the time column for a jump")  # fmt: skip
     grid = time[0] + np.arange(n) / rate
     # linear, not spline: excitations are bounded in [0, 1] and must stay so
     out = np.vstack([np.interp(grid, time, values[:, j]) for j in range(values.shape[1])])
@@ -242,6 +308,7 @@ def read_sto_recording(path: str | os.PathLike, rate_hz: float | None = None) ->
     """
     path = str(path)
     names, time, values, header = read_opensim_table(path)
+    check_values(values, path=path, limit=MAX_ABS_SAMPLE, unit="", names=names, axis_rows=False)
     rate, start, data, notes = _uniform(time, values, rate_hz, path)
     if "truncated" in header:
         notes.insert(0, header["truncated"])
@@ -258,12 +325,21 @@ def read_mot(path: str | os.PathLike, rate_hz: float | None = None) -> JointTraj
     """
     path = str(path)
     names, time, values, header = read_opensim_table(path)
-    in_degrees = header.get("indegrees", "no").strip().lower() in ("yes", "true", "1")
+    flag = header.get("indegrees", "no").strip().lower()
+    if flag not in ("yes", "true", "1", "no", "false", "0"):
+        raise InputError(f"inDegrees is '{flag}'; it must be yes or no", path=path, field="inDegrees")
+    in_degrees = flag in ("yes", "true", "1")
     values = values.copy()
     if in_degrees:
         for j, n in enumerate(names):
             if is_rotational(n):
                 values[:, j] = np.deg2rad(values[:, j])
+    rot = [j for j, n in enumerate(names) if is_rotational(n)]
+    trans = [j for j, n in enumerate(names) if _TRANSLATION.search(n)]
+    for cols, limit, unit, scale in ((rot, MAX_ABS_ANGLE_DEG, "degrees", np.degrees(1.0)),
+                                     (trans, MAX_ABS_POSITION_M, "m", 1.0)):  # fmt: skip
+        check_values(values[:, cols] * scale, path=path, limit=limit, unit=unit, names=[names[j] for j in cols],
+                     kind="coordinate", axis_rows=False)  # fmt: skip
     rate, start, data, notes = _uniform(time, values, rate_hz, path)
     if "truncated" in header:
         notes.insert(0, header["truncated"])
@@ -275,7 +351,8 @@ def read_mot(path: str | os.PathLike, rate_hz: float | None = None) -> JointTraj
 def read_trc(path: str | os.PathLike) -> MarkerRecording:
     """Markers of a ``.trc`` file in metres (``Units`` mm, cm or m), NaN for empty cells."""
     path = str(path)
-    lines = read_text(path).splitlines()
+    text = read_text(path)
+    lines = text.splitlines()
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise InputError("not a .trc file (the first line is not 'PathFileType ...')", path=path)
     sep = "\t" if "\t" in lines[1] else ","
@@ -290,6 +367,7 @@ def read_trc(path: str | os.PathLike) -> MarkerRecording:
         raise InputError(
             "the header lacks DataRate, NumFrames or NumMarkers (line 3); the file is damaged", path=path
         ) from None
+    rate = check_rate(rate, path=path, field="DataRate")
     unit = meta.get("Units", "mm").strip().lower()
     factor = LENGTH_FACTORS.get(unit)
     if factor is None:
@@ -304,10 +382,21 @@ def read_trc(path: str | os.PathLike) -> MarkerRecording:
     if dup:
         raise InputError("the marker name appears twice; rename one", path=path, channel=dup[0])
     data_lines = [(i, ln) for i, ln in enumerate(lines[5:], start=6) if ln.strip()]
+    if data_lines and cut_mid_line(text):
+        # the last line has no line end: the file was cut short, maybe inside a number
+        lineno = data_lines.pop()[0]
+        msg = f"{path}: line {lineno} has no line end (the file was cut short) and was dropped"
+        warnings.warn(msg, SynergyWarning, stacklevel=2)
     n_cols = 2 + 3 * n_markers
     arr = np.full((len(data_lines), n_cols), np.nan)
     for r, (lineno, ln) in enumerate(data_lines):
         cells = ln.rstrip("\r\n").split(sep)
+        if len(cells) > n_cols and any(c.strip() for c in cells[n_cols:]):
+            raise InputError(
+                f"{len(cells)} values for {n_cols} columns (NumMarkers={n_markers}); a stray separator?",
+                path=path,
+                field=f"line {lineno}",
+            )
         for j in range(min(n_cols, len(cells))):
             c = cells[j].strip()
             if c:
@@ -327,6 +416,10 @@ def read_trc(path: str | os.PathLike) -> MarkerRecording:
         raise InputError("no frames after the header", path=path)
     xyz = arr[:, 2:].reshape(-1, n_markers, 3) * factor
     start = float(arr[0, 1]) if np.isfinite(arr[0, 1]) else 0.0
+    start = check_number(start, path=path, field="Time", low=-MAX_ABS_TIME_S, high=MAX_ABS_TIME_S, unit="s")
+    # empty cells are gaps (NaN); an infinite or absurd coordinate is damage
+    check_values(xyz, path=path, limit=MAX_ABS_POSITION_M, unit="m", names=labels, rate_hz=rate, start_s=start,
+                 kind="marker position", axis_rows=False)  # fmt: skip
     return MarkerRecording(labels, rate, xyz, start_time_s=start, source=path, notes=notes)
 
 
@@ -340,8 +433,11 @@ def _table_text(name: str, columns: list[str], time: np.ndarray, values: np.ndar
         "endheader",
         "\t".join(["time"] + list(columns)),
     ]
-    table = np.column_stack([time, values])
-    lines += ["\t".join(f"{v:.10g}" for v in row) for row in table]
+    digits = time_digits(time)
+    lines += [
+        f"{t:.{digits}g}\t" + "\t".join(f"{v:.10g}" for v in row)
+        for t, row in zip(time, np.reshape(values, (time.size, -1)))
+    ]
     return "\n".join(lines) + "\n"
 
 

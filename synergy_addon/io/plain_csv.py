@@ -19,8 +19,9 @@ import numpy as np
 
 from ..errors import InputError, SynergyWarning, unknown_name_message
 from ..recording import Recording
-from ._files import read_text, write_text_atomic
+from ._files import cut_mid_line, read_text, time_digits, write_text_atomic
 from .c3d import unit_to_volts
+from .limits import MAX_ABS_SAMPLE, check_rate, check_values, check_volts
 from .opensim import rate_from_times
 
 TIME_NAMES = ("time", "t", "time (s)", "time(s)", "time_s", "time [s]", "seconds", "sec", "times")
@@ -34,11 +35,18 @@ def _separator(line: str) -> str:
 
 
 def _parse_rows(
-    lines: list[str], sep: str, n_cols: int, path: str, first_line: int, notes: list[str] | None = None
+    lines: list[str],
+    sep: str,
+    n_cols: int,
+    path: str,
+    first_line: int,
+    notes: list[str] | None = None,
+    names: list[str] | None = None,
+    cut_last: bool = False,
 ) -> np.ndarray:
     if (
         lines
-        and len(lines[-1].split(sep)) < n_cols
+        and (cut_last or len(lines[-1].split(sep)) < n_cols)
         and all(len(ln.split(sep)) >= n_cols for ln in lines[:-1])
     ):
         # a file cut short mid-row: keep the complete rows
@@ -59,6 +67,14 @@ def _parse_rows(
                 path=path,
                 field=f"row {first_line + i}",
             )
+        if len(cells) > n_cols and any(c.strip() for c in cells[n_cols:]):
+            # a stray separator would shift every later value into the next channel
+            raise InputError(
+                f"{len(cells)} values for {n_cols} columns (a stray '{sep}' in the row?); every row needs one "
+                "value per column",
+                path=path,
+                field=f"row {first_line + i}",
+            )
         for j in range(n_cols):
             c = cells[j].strip()
             if c == "" or c.lower() in ("nan", "na", "n/a"):
@@ -67,8 +83,9 @@ def _parse_rows(
                 # semicolon files come from locales that write decimal commas
                 out[i, j] = float(c.replace(",", ".")) if sep == ";" else float(c)
             except ValueError:
+                name = names[j] if names and j < len(names) else f"column {j + 1}"
                 raise InputError(
-                    f"'{c}' in column {j + 1} is not a number", path=path, field=f"row {first_line + i}"
+                    f"'{c}' is not a number", path=path, channel=name, field=f"row {first_line + i}"
                 ) from None
     return out
 
@@ -109,7 +126,9 @@ def read_table_text(path: str | os.PathLike, notes: list[str] | None = None) -> 
             path=path,
             channel=dup[0],
         )
-    values = _parse_rows(lines[1:], sep, len(names), path, 2, notes)
+    # a last row without its line end may have lost digits: it is dropped, with a warning
+    cut = cut_mid_line(text) and len(lines) > 1 and text.splitlines()[-1] == lines[-1]
+    values = _parse_rows(lines[1:], sep, len(names), path, 2, notes, names, cut)
     return names, values
 
 
@@ -159,6 +178,7 @@ def read_plain_csv(
         )
     else:
         rate = float(rate_hz)
+    rate = check_rate(rate, path=path, field="rate_hz" if t_idx is None else names[t_idx])
     data_names = [n for i, n in enumerate(names) if i != t_idx]
     if columns is not None:
         for c in columns:
@@ -177,6 +197,11 @@ def read_plain_csv(
             n = m.group(1)
         channels.append(n)
         units.append(unit)
+    # empty and NaN cells are gaps; infinite or absurd numbers are damage
+    check_volts(
+        data, channels, [u if u != "V" else "" for u in units], path=path, rate_hz=rate, start_s=start
+    )
+    check_values(data, path=path, limit=MAX_ABS_SAMPLE, unit="V", names=channels, rate_hz=rate, start_s=start)
     for i, n in enumerate(channels):
         bad = np.isnan(data[i])
         if bad.any():
@@ -191,9 +216,9 @@ def read_plain_csv(
 
 def _uniform_rate(t: np.ndarray, path: str, name: str) -> tuple[float, float]:
     """Rate and start of a uniform time column; InputError naming the first bad row."""
-    if np.isnan(t).any():
-        row = int(np.argmax(np.isnan(t))) + 2
-        raise InputError("empty time cell", path=path, channel=name, field=f"row {row}")
+    if not np.all(np.isfinite(t)):
+        row = int(np.argmax(~np.isfinite(t))) + 2
+        raise InputError("empty, NaN or infinite time cell", path=path, channel=name, field=f"row {row}")
     if t.size < 2:
         raise InputError(
             "a single sample: the rate cannot be read from the time column", path=path, channel=name
@@ -234,8 +259,10 @@ def write_csv(
     if rate_hz <= 0:
         raise InputError(f"rate must be positive, got {rate_hz} Hz", path=path)
     t = start_time_s + np.arange(data.shape[1]) / rate_hz
-    table = np.vstack([t, data]).T
     header = ",".join(["time"] + [str(n) for n in names])
     lines = [header]
-    lines += [",".join(f"{v:.9g}" for v in row) for row in table]
+    # the time column gets the digits a late start needs (t = 1e9 s at 100 Hz), the samples 9
+    digits = time_digits(t)
+    lines += [f"{ti:.{digits}g}," + ",".join(f"{v:.9g}" for v in row) if row.size else f"{ti:.{digits}g}"
+              for ti, row in zip(t, data.T)]  # fmt: skip
     write_text_atomic(path, "\n".join(lines) + "\n")
