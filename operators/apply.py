@@ -24,7 +24,7 @@ from .body import (
     solid_view_attribute_colours,
 )
 from .safety import guarded, idle, require
-from .solve import RESULTS
+from .solve import RESULTS, has_results
 
 HAND = "hand_r"  # the throwing hand's segment
 
@@ -297,11 +297,7 @@ class SYNERGY_OT_apply_result(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return idle(cls) and require(
-            cls,
-            store.has(context.scene, RESULTS),
-            "no results in this scene; run the solve first (Solve panel)",
-        )
+        return idle(cls) and has_results(cls, context.scene)
 
     @guarded
     def execute(self, context):

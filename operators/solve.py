@@ -23,6 +23,12 @@ from .safety import guarded, idle, refuse, require
 from .timeline import recording_events
 
 RESULTS = "results"
+NO_RESULTS = "no results in this scene; run the solve first (Solve panel)"
+
+
+def has_results(cls, scene) -> bool:
+    """``poll`` helper: the scene holds a solve's results (else the reason on the greyed button)."""
+    return require(cls, store.has(scene, RESULTS), NO_RESULTS)
 
 
 # ----------------------------------------------------------------------------- config
@@ -362,11 +368,7 @@ class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
 
     @classmethod
     def poll(cls, context):
-        return idle(cls) and require(
-            cls,
-            store.has(context.scene, RESULTS),
-            "no results in this scene; run the solve first (Solve panel)",
-        )
+        return idle(cls) and has_results(cls, context.scene)
 
     @guarded
     def execute(self, context):
@@ -377,7 +379,7 @@ class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
         scene = context.scene
         meta = store.meta(scene, RESULTS)
         if not meta:
-            return refuse(self, context, "no results in this scene; run the solve first (Solve panel)")
+            return refuse(self, context, NO_RESULTS)
         out = Path(bpy.path.abspath(self.filepath))
         if out.suffix:
             out = out.parent
