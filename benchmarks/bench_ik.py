@@ -4,7 +4,8 @@ The trial is generated from the skeleton's own forward kinematics (Plug-in
 Gait full body plus six medial markers, 10 s at 100 Hz, a smooth whole-body
 movement, 1 mm marker noise), so it also prints the joint-angle error. The
 target is 500 frames/s or more (a 10 s trial in about 2 s). Timings are of
-the machine at the time: run it on a quiet machine to compare.
+the machine at the time: run it on a quiet machine to compare; the CPU time
+it also prints (with the load average) is steadier on a shared one.
 
     .venv/bin/python benchmarks/bench_ik.py [--frames 1000] [--repeat 3] [--figures docs/figures]
 
@@ -15,6 +16,7 @@ With ``--figures DIR`` it also fits the two real checks of docs/motion.md
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from test_ik import full_body_set, smooth_motion, synthetic_markers  # noqa: E402
+from test_ik import arm26_elbow_flexion, full_body_set, smooth_motion, synthetic_markers  # noqa: E402
 
 from synergy_addon.character.skeleton import build_skeleton  # noqa: E402
 from synergy_addon.mocap.ik import model_from_skeleton, solve_ik  # noqa: E402
@@ -45,15 +47,21 @@ def main() -> int:
     marker_set = full_body_set()
     q = smooth_motion(skeleton, args.frames, seed=11)
     rec = synthetic_markers(model, marker_set, q, noise_m=0.001)
-    best = np.inf
+    best = best_cpu = np.inf
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = solve_ik(rec, marker_set, model, block=args.block, gimbal_free=not args.cardan)
-        best = min(best, time.perf_counter() - t0)
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
     err = np.degrees(np.sqrt(np.mean((res.trajectory.values - q)[model.dof_is_rotation] ** 2)))
     rms = np.mean([r.rms_mm for r in res.residuals])
     print(f"IK: {len(marker_set.markers)} markers, {model.n_dofs} DoF, {args.frames} frames")
     print(f"best of {args.repeat}: {best:.3f} s = {args.frames / best:.0f} frames/s (target >= 500)")
+    # on a shared machine the wall time measures the load too: the CPU time of this process is steadier
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"CPU time {best_cpu:.3f} s = {args.frames / best_cpu:.0f} frames per CPU-second "
+        f"(load average {load:.1f} on {os.cpu_count()} cores)"
+    )
     print(f"joint-angle RMS error {err:.2f} deg, marker residual {rms:.2f} mm (1 mm noise per coordinate)")
     pitch_figures(not args.cardan)
     if args.figures:
@@ -101,20 +109,11 @@ def real_data_figure(folder: Path) -> None:
 
     from synergy_addon.errors import SynergyWarning
     from synergy_addon.io.c3d import read_c3d
-    from synergy_addon.io.opensim import read_mot, read_trc
     from synergy_addon.mocap.ik import calibrate
     from synergy_addon.mocap.markers import load_marker_set
 
     data = Path(__file__).resolve().parents[2] / "shared" / "data"
-    arm = data / "opensim_arm26"
-    markers = read_trc(arm / "arm26_elbow_flex.trc")
-    ref = read_mot(arm / "arm26_InverseKinematics.mot")
-    chain = model_from_skeleton(root="clavicle_r", dofs=["shoulder_flexion_r", "elbow_flexion_r"])
-    ms = load_marker_set("opensim_arm26")
-    cal = calibrate(markers, ms, chain, lab_frame="y_up", frames=slice(0, 1), pose=np.zeros(chain.n_dofs))
-    res = solve_ik(markers, cal.marker_set, cal.model, lab_frame="y_up")
-    ours = np.degrees(res.trajectory.coordinate("elbow_flexion_r"))
-    theirs = np.degrees(ref.coordinate("r_elbow_flex"))
+    res, ref, ours, theirs = arm26_elbow_flexion(data / "opensim_arm26")
     r = np.corrcoef(ours, theirs)[0, 1]
     e = np.sqrt(np.mean((ours - theirs) ** 2))
     print(f"arm26: elbow flexion r = {r:.5f}, RMS error {e:.2f} deg")

@@ -196,70 +196,46 @@ def _skeleton_text(names: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# the CMU and Mixamo limb names (Mixamo adds its prefix); Bandai-Namco's are its own, with a side suffix
+_CMU_LIMBS = (
+    ("clav", "Shoulder"),
+    ("arm", "Arm"),
+    ("fore", "ForeArm"),
+    ("hand", "Hand"),
+    ("thigh", "UpLeg"),
+    ("shin", "Leg"),
+    ("foot", "Foot"),
+    ("toe", "ToeBase"),
+)
+_BANDAI_LIMBS = (
+    ("clav", "Shoulder"),
+    ("arm", "UpperArm"),
+    ("fore", "LowerArm"),
+    ("hand", "Hand"),
+    ("thigh", "UpperLeg"),
+    ("shin", "LowerLeg"),
+    ("foot", "Foot"),
+    ("toe", "Toes"),
+)
+
+
+def _family(trunk: tuple[str, ...], limb: str, limbs) -> dict[str, str]:
+    """Bone names of a naming family: pelvis, spine, chest, neck, head, then ``limb`` formatted
+    with ``side`` (Right / Left), ``s`` (R / L) and ``name`` for every limb bone."""
+    out = dict(zip(("pelvis", "spine", "chest", "neck", "head"), trunk))
+    for s, side in (("R", "Right"), ("L", "Left")):
+        out.update({f"{k}{s}": limb.format(side=side, s=s, name=v) for k, v in limbs})
+    return out
+
+
 FAMILIES = {
-    "cmu": {
-        "pelvis": "Hips",
-        "spine": "LowerBack",
-        "chest": "Spine1",
-        "neck": "Neck",
-        "head": "Head",
-        **{
-            f"{k}{s}": f"{side}{v}"
-            for s, side in (("R", "Right"), ("L", "Left"))
-            for k, v in (
-                ("clav", "Shoulder"),
-                ("arm", "Arm"),
-                ("fore", "ForeArm"),
-                ("hand", "Hand"),
-                ("thigh", "UpLeg"),
-                ("shin", "Leg"),
-                ("foot", "Foot"),
-                ("toe", "ToeBase"),
-            )
-        },
-    },
-    "mixamo": {
-        "pelvis": "mixamorig:Hips",
-        "spine": "mixamorig:Spine",
-        "chest": "mixamorig:Spine2",
-        "neck": "mixamorig:Neck",
-        "head": "mixamorig:Head",
-        **{
-            f"{k}{s}": f"mixamorig:{side}{v}"
-            for s, side in (("R", "Right"), ("L", "Left"))
-            for k, v in (
-                ("clav", "Shoulder"),
-                ("arm", "Arm"),
-                ("fore", "ForeArm"),
-                ("hand", "Hand"),
-                ("thigh", "UpLeg"),
-                ("shin", "Leg"),
-                ("foot", "Foot"),
-                ("toe", "ToeBase"),
-            )
-        },
-    },
-    "bandai_namco": {
-        "pelvis": "Hips",
-        "spine": "Spine",
-        "chest": "Chest",
-        "neck": "Neck",
-        "head": "Head",
-        **{
-            f"{k}{s}": f"{v}_{s}"
-            for s in ("R", "L")
-            for k, v in (
-                ("clav", "Shoulder"),
-                ("arm", "UpperArm"),
-                ("fore", "LowerArm"),
-                ("hand", "Hand"),
-                ("thigh", "UpperLeg"),
-                ("shin", "LowerLeg"),
-                ("foot", "Foot"),
-                ("toe", "Toes"),
-            )
-        },
-    },
+    "cmu": _family(("Hips", "LowerBack", "Spine1", "Neck", "Head"), "{side}{name}", _CMU_LIMBS),
+    "mixamo": _family(
+        tuple(f"mixamorig:{n}" for n in ("Hips", "Spine", "Spine2", "Neck", "Head")),
+        "mixamorig:{side}{name}",
+        _CMU_LIMBS,
+    ),
+    "bandai_namco": _family(("Hips", "Spine", "Chest", "Neck", "Head"), "{name}_{s}", _BANDAI_LIMBS),
 }
 
 

@@ -215,25 +215,34 @@ def test_cancel_stops_the_solve(skeleton):
         solve_ik(rec, ms, model, cancel=token)
 
 
-def test_arm26_elbow_flexion_follows_opensim(shared_data):
+def arm26_elbow_flexion(folder):
+    """Fit ``arm26_elbow_flex.trc`` of ``folder``: (IKResult, OpenSim's IK table, our and its elbow, deg).
+
+    Arm26 has two DoF (shoulder elevation, elbow flexion); with three markers the arm-only chain
+    keeps the same two, since shoulder rotation and elbow flexion trade off for a straight arm.
+    The first frame is Arm26's default posture (both coordinates ~0): a known-pose calibration.
+    """
     from synergy_addon.io.opensim import read_mot, read_trc
 
-    folder = shared_data / "opensim_arm26"
     markers = read_trc(folder / "arm26_elbow_flex.trc")
     reference = read_mot(folder / "arm26_InverseKinematics.mot")
-    # Arm26 has two DoF (shoulder elevation, elbow flexion); with three markers the arm-only chain
-    # keeps the same two, since shoulder rotation and elbow flexion trade off for a straight arm.
     model = model_from_skeleton(root="clavicle_r", dofs=["shoulder_flexion_r", "elbow_flexion_r"])
     ms = load_marker_set("opensim_arm26")
-    # the first frame is Arm26's default posture (both coordinates ~0): a known-pose calibration
     cal = calibrate(markers, ms, model, lab_frame="y_up", frames=slice(0, 1), pose=np.zeros(model.n_dofs))
     res = solve_ik(markers, cal.marker_set, cal.model, lab_frame="y_up")
     ours = np.degrees(res.trajectory.coordinate("elbow_flexion_r"))
-    ref = np.degrees(reference.coordinate("r_elbow_flex"))
+    return res, reference, ours, np.degrees(reference.coordinate("r_elbow_flex"))
+
+
+def test_arm26_elbow_flexion_follows_opensim(shared_data):
+    res, _, ours, ref = arm26_elbow_flexion(shared_data / "opensim_arm26")
     r = np.corrcoef(ours, ref)[0, 1]
     rms = np.sqrt(np.mean((ours - ref) ** 2))
     print(f"arm26 elbow flexion: r = {r:.5f}, RMS error = {rms:.2f} deg")
     assert r >= 0.99 and rms < 3.0
+    # negative control: the same bounds fail against OpenSim's elbow played backwards
+    r_back = np.corrcoef(ours, ref[::-1])[0, 1]
+    assert not (r_back >= 0.99 and np.sqrt(np.mean((ours - ref[::-1]) ** 2)) < 3.0)
     assert max(x.rms_mm for x in res.residuals) < 10.0
 
 
@@ -398,7 +407,9 @@ def check_throwing_recovery(folder, skeleton):
     model = model_from_skeleton(skeleton)
     q_true = np.array([truth.coordinate(d) for d in model.dof_names]).T
     n = min(len(q_true), len(measured))
-    off = np.linalg.norm(MarkerProblem(model, used).markers(q_true[:n:50])[0] - measured[:n:50], axis=-1).max()
+    off = np.linalg.norm(
+        MarkerProblem(model, used).markers(q_true[:n:50])[0] - measured[:n:50], axis=-1
+    ).max()
     if off > 1e-4:
         pytest.skip(
             f"samples/throwing is not on today's skeleton (markers {off * 1000:.1f} mm off): "
@@ -437,3 +448,51 @@ def check_throwing_recovery(folder, skeleton):
         assert dj.max() < 10.0, (name, dj.max())
     rot = [k for k, d in enumerate(truth.names) if skeleton.dof(d).type == "rotation"]
     assert np.degrees(np.abs(ik_q[rot][:, inside] - gt_q[rot][:, inside])).max() < 0.01
+
+
+def test_head_and_acromion_markers_are_down_weighted_and_the_summary_says_why(skeleton):
+    # the skeleton has no neck and no shoulder-girdle DoF: the Plug-in Gait head markers ride on the
+    # trunk (weight 0.2) and the acromion markers on the welded clavicle (0.5); the summary says so
+    from synergy_addon.mocap.diagnostics import summarise_fit
+
+    model = model_from_skeleton(skeleton)
+    ms = load_marker_set("plug_in_gait_full_body")
+    weights = {m.name: m.weight for m in ms.markers}
+    assert all(weights[n] == 0.2 for n in ("RFHD", "LFHD", "RBHD", "LBHD"))
+    assert weights["RSHO"] == weights["LSHO"] == 0.5
+    assert all(w == 1.0 for n, w in weights.items() if n[1:] not in ("FHD", "BHD", "SHO"))
+    rec = synthetic_markers(model, ms, smooth_motion(skeleton, 20, seed=9))
+    summary = summarise_fit(solve_ik(rec, ms, model), emit=False)
+    low = {m: (w, why) for m, w, why in summary.down_weighted}
+    assert set(low) == {"RFHD", "LFHD", "RBHD", "LBHD", "RSHO", "LSHO"}
+    assert "'head' has no DoF of its own: welded to 'torso'" in low["RFHD"][1]
+    assert "'clavicle_r' has no DoF of its own" in low["RSHO"][1]
+    assert "down-weighted: " in summary.text() and summary.as_dict()["down_weighted"]
+    # negative control: at full weight nothing is listed
+    full = ms.with_offsets(ms.offsets())
+    for m in full.markers:
+        m.weight = 1.0
+    assert summarise_fit(solve_ik(rec, full, model), emit=False).down_weighted == []
+
+
+def test_davis_hip_centres_need_the_four_pelvis_markers(skeleton):
+    # the lower-body template asks for Plug-in Gait's pelvis (Davis' hip centres); without LPSI the
+    # template's hip centres are fitted, with a warning; asked for explicitly it is an error
+    model = model_from_skeleton(skeleton)
+    ms = load_marker_set("plug_in_gait_lower_body")
+    assert ms.model["hip_joint_centre"] == "davis"
+    rec = synthetic_markers(model, ms, smooth_motion(skeleton, 30, seed=12))
+    keep = [i for i, n in enumerate(rec.labels) if n != "LPSI"]
+    partial = MarkerRecording([rec.labels[i] for i in keep], 100.0, rec.positions[:, keep], source="gait.c3d")
+    with pytest.warns(SynergyWarning, match=r"gait.c3d: .*hip_joint_centre = 'davis' needs .*missing: LPSI"):
+        cal = calibrate(partial, ms, skeleton, n_frames=5, refine_iterations=0, allow_missing=True)
+    hip = cal.model.offsets[cal.model.body_index("femur_l")]
+    np.testing.assert_allclose(hip, model.offsets[model.body_index("femur_l")])  # the template's
+    with pytest.raises(InputError, match="missing: LPSI"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        calibrate(partial, ms, skeleton, n_frames=5, hip_joint_centre="davis", allow_missing=True)
+    # with all four the hip centres move to the regression's place (lateral: inter-ASIS / 2 - C sin 0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        cal = calibrate(rec, ms, skeleton, n_frames=5, refine_iterations=0)
+    assert np.abs(cal.model.offsets[cal.model.body_index("femur_l")] - hip).max() > 0.01

@@ -39,30 +39,77 @@ def test_a_lower_body_file_refuses_to_fill_the_arm_with_zeros():
         read_motion_any(PIG)
 
 
+def _vicon(markers, label):
+    """A Vicon model output stored as a point (degrees stored as mm)."""
+    return markers.positions[:, markers.labels.index(label)] * 1000.0
+
+
 @needs_pig
-def test_plug_in_gait_knee_and_ankle_against_vicon(pig_fit):
+def test_plug_in_gait_hip_knee_and_ankle_against_vicon(pig_fit):
     traj, report, markers = pig_fit
     summary = report.fit_summary
     assert summary.marker_set == "plug_in_gait_lower_body" and summary.marker_rms_mm <= 15.0
+    assert not summary.limit_warnings
     for side in "LR":
-        for joint, dof in (("Knee", "knee_angle"), ("Ankle", "ankle_angle")):
-            ref = (
-                markers.positions[:, markers.labels.index(f"{side}{joint}AnglesV"), 0] * 1000.0
-            )  # stored as mm
-            offset, rms = _offset_rms(np.degrees(traj.coordinate(f"{dof}_{side.lower()}")), ref)
-            assert rms < 5.0, (side, joint, offset, rms)
+        for joint, dof in (("Hip", "hip_flexion"), ("Knee", "knee_angle"), ("Ankle", "ankle_angle")):
+            ours = np.degrees(traj.coordinate(f"{dof}_{side.lower()}"))
+            offset, rms = _offset_rms(ours, _vicon(markers, f"{side}{joint}AnglesV")[:, 0])
+            # measured: hip -0.5/-0.9 deg offset, 0.5/0.8 RMS; knee +2.1/-0.3, 2.5/2.5; ankle +9.4/+4.5, 3.2/2.5
+            assert rms < 5.0 and abs(offset) < 12.0, (side, joint, offset, rms)
             # negative control: against the other joint's angle the same check fails
-            other = "Hip" if joint == "Knee" else "Knee"
-            wrong = markers.positions[:, markers.labels.index(f"{side}{other}AnglesV"), 0] * 1000.0
-            assert _offset_rms(np.degrees(traj.coordinate(f"{dof}_{side.lower()}")), wrong)[1] > 5.0
+            other = "Knee" if joint != "Knee" else "Hip"
+            assert _offset_rms(ours, _vicon(markers, f"{side}{other}AnglesV")[:, 0])[1] > 5.0
 
 
 @needs_pig
-def test_hip_on_its_limit_is_reported_not_silent(pig_fit):
-    _, report, _ = pig_fit
+def test_template_hip_centres_miss_vicon_and_the_limit_is_reported():
+    # negative control of the hip check: the template's pelvis (hip centres 13 cm behind the ASIS
+    # instead of Davis' 5 cm) tilts the fitted pelvis, parks the hip on its -30 deg limit and says so
+    from dataclasses import replace
+
+    from synergy_addon.io import read_c3d
+    from synergy_addon.mocap.markers import load_marker_set
+    from synergy_addon.mocap.reader import read_motion_any
+
+    ms = load_marker_set("plug_in_gait_lower_body")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        traj, report = read_motion_any(PIG, marker_set=replace(ms, model={}), allow_missing=True)
+    markers = read_c3d(PIG).markers
     flagged = {d for d, frac, side in report.fit_summary.limit_warnings if side == "lower"}
     assert {"hip_flexion_r", "hip_flexion_l"} <= flagged
     assert "sits on its lower limit" in report.fit_summary.text()
+    for side in "LR":
+        ours = np.degrees(traj.coordinate(f"hip_flexion_{side.lower()}"))
+        assert _offset_rms(ours, _vicon(markers, f"{side}HipAnglesV")[:, 0])[1] > 5.0
+
+
+@needs_pig
+def test_davis_hip_centres_are_on_vicons_femur_axes():
+    # Vicon stores its femur frames (xFEO the knee centre, xFEP along the femur's long axis towards
+    # the hip): the hip centre our regression places from the pelvis markers must lie on those axes
+    from synergy_addon.io import read_c3d
+    from synergy_addon.mocap.pelvis import davis_offsets, pelvis_frames
+
+    markers = read_c3d(PIG).markers
+    pt = {n: markers.positions[:, markers.labels.index(n)] for n in markers.labels}
+    origin, rot = pelvis_frames(pt["LASI"], pt["RASI"], pt["LPSI"], pt["RPSI"])
+    half = np.nanmean(np.linalg.norm(pt["LASI"] - pt["RASI"], axis=1)) / 2
+    leg = np.mean([np.nanpercentile(np.linalg.norm(pt[s + "ASI"] - pt[s + "ANK"], axis=1), 95) for s in "LR"])
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        for hjc, bound in (
+            (davis_offsets(half, leg) * [1.0, sign, 1.0], 0.003),
+            (np.array([-0.13, 0.027 * sign, -0.07]), None),
+        ):
+            centre = origin + np.einsum("fij,j->fi", rot, hjc)
+            knee, axis = pt[side + "FEO"], pt[side + "FEP"] - pt[side + "FEO"]
+            axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+            d = centre - knee
+            miss = np.linalg.norm(d - np.sum(d * axis, axis=1, keepdims=True) * axis, axis=1)
+            if bound is not None:
+                assert np.nanmax(miss) < bound, (side, np.nanmax(miss))
+            else:  # negative control: the template's hip centre (13 cm behind the ASIS, 7 cm below)
+                assert np.nanmedian(miss) > 0.02
 
 
 ARM26 = SHARED_DATA / "opensim_arm26"

@@ -34,12 +34,14 @@ from .kinematics import (
     KinematicModel,
     MarkerProblem,
     driven_dofs,
-    gauss_newton,
     matched_positions,
     model_from_skeleton,
     root_pose_guess,
 )
 from .markers import MarkerSet, observed_dofs
+from .pelvis import apply_davis_pelvis
+from .refine import joint_refine
+from .solver import gauss_newton
 
 if TYPE_CHECKING:
     from .ik import IKResult
@@ -130,6 +132,7 @@ def calibrate(
     offset_stiffness: float = 0.1,
     scale_stiffness: float = 1e-4,
     scale_bounds: tuple[float, float] = (0.7, 1.4),
+    hip_joint_centre: str | None = None,
     allow_missing: bool = False,
     progress: ProgressCallback = no_progress,
     cancel: CancelToken | None = None,
@@ -153,6 +156,9 @@ def calibrate(
             as a 1 cm residual).
         scale_stiffness: weight of the pull of the scale factors towards 1 (m).
         scale_bounds: allowed range of each scale factor.
+        hip_joint_centre: ``"davis"``: Plug-in Gait's pelvis and hip joint centres
+            (:mod:`synergy_addon.mocap.pelvis`), held; default: the marker set's
+            ``[model] hip_joint_centre``, else the template's (fitted like the rest).
 
     Returns a :class:`Calibration` (scaled model, fitted marker set, residual RMS in mm).
     """
@@ -166,6 +172,17 @@ def calibrate(
         raise InputError("the calibration range has no frames", path=markers.source or None)
     pick = _calibration_frames(present, n_frames)
     pos_c = pos[pick]
+    hjc = hip_joint_centre or marker_set.model.get("hip_joint_centre", "template")
+    used_set, k_off, bounds = _placed_by_rule(
+        model,
+        used_set,
+        pos,
+        hjc,
+        hip_joint_centre is not None,
+        offset_stiffness,
+        scale_bounds,
+        markers.source,
+    )
     template = used_set.offsets().copy()
     problem = MarkerProblem(model, used_set)
     free = np.flatnonzero(driven_dofs(problem))
@@ -178,7 +195,7 @@ def calibrate(
             qs, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel
         )
         progress = subrange(progress, 0.5, 1.0)
-    stiffness = (offset_stiffness, scale_stiffness, scale_bounds)
+    stiffness = (k_off, scale_stiffness, bounds)
     data = (qs, pos_c, present[pick], template)
     offsets, rms = _alternate(
         problem, data, free, seeded, pose is not None, stiffness, iterations, progress, cancel
@@ -187,7 +204,7 @@ def calibrate(
         # alternation converges slowly (the poses absorb length errors): finish with a joint
         # Levenberg-Marquardt on poses, scales and offset corrections together
         moving = free if pose is None else np.flatnonzero(model.dof_body == 0)
-        offsets, rms = _joint_refine(
+        offsets, rms = joint_refine(
             model, problem, qs, pos_c, present[pick], template, offsets, stiffness, moving, refine_iterations
         )
     progress(1.0, "calibration")
@@ -196,6 +213,33 @@ def calibrate(
     model.prepare()
     scale_map = {b: float(s) for b, s in zip(model.bodies, model.scales)}
     return Calibration(model, used_set.with_offsets(offsets), float(rms), scale_map, qs)
+
+
+def _placed_by_rule(model, used_set, pos, hjc, explicit, offset_stiffness, scale_bounds, source):
+    """The marker set, per-marker offset stiffness and per-segment scale bounds of the calibration.
+
+    With ``hjc == "davis"`` the Plug-in Gait pelvis (:mod:`synergy_addon.mocap.pelvis`) places
+    the pelvis markers and hip centres (``model`` changed in place), then holds them: stiffness
+    1e6 and the pelvis scale fixed. When the file cannot give it and it was not asked for
+    ``explicit``-ly (the template's choice), a warning and the template's hip centres.
+    """
+    k_off = np.full(len(used_set.markers), float(offset_stiffness))
+    lo, hi = np.full(len(model.bodies), scale_bounds[0]), np.full(len(model.bodies), scale_bounds[1])
+    if hjc not in ("davis", "template"):
+        raise InputError(f"hip_joint_centre '{hjc}' must be 'davis' or 'template'", field="hip_joint_centre")
+    if hjc == "davis":
+        try:
+            used_set, held = apply_davis_pelvis(model, used_set, pos)
+        except InputError as exc:
+            if explicit:
+                raise
+            warnings.warn(f"{source}: {exc}; the template's hip centres are fitted", SynergyWarning, 3)
+            held = np.zeros(len(used_set.markers), dtype=bool)
+        if held.any():
+            k_off[held] = 1e6
+            p = model.body_index("pelvis")
+            lo[p], hi[p] = model.scales[p] * (1 - 1e-9), model.scales[p] * (1 + 1e-9)
+    return used_set, k_off, (lo, hi)
 
 
 def _alternate(problem, data, free, seeded, known_pose, stiffness, iterations, progress, cancel):
@@ -266,10 +310,9 @@ def _fit_offsets_and_scales(model, problem, qs, pos, present, template, k_off, k
             rows.append(w * a)
             rhs.append(w * pos[f, m])
     prior_rows, prior_rhs = [], []
-    off_w = np.sqrt(k_off)
     for m in range(n_m):
         a = np.zeros((3, n_u))
-        a[:, n_b + 3 * m : n_b + 3 * m + 3] = off_w * np.eye(3)
+        a[:, n_b + 3 * m : n_b + 3 * m + 3] = np.sqrt(k_off[m]) * np.eye(3)
         prior_rows.append(a)
         prior_rhs.append(np.zeros(3))
     for b in range(n_b):
@@ -302,97 +345,6 @@ def _fit_offsets_and_scales(model, problem, qs, pos, present, template, k_off, k
         for k in root_slide:
             qs[f, k] += model.dof_axes[k] @ shift
     return offsets, scales, rms
-
-
-def _joint_refine(model, problem, qs, pos, present, template, offsets, stiffness, moving, n_iter):
-    """Levenberg-Marquardt on the calibration poses, segment scales and marker offsets at once.
-
-    Unknowns: the ``moving`` DoF of every calibration frame, one scale per segment and
-    a correction ``delta`` per marker (offset = scale * template + delta). The
-    Jacobian of a marker with respect to the poses is the IK one; with respect to
-    the scales and corrections it is the linear map of :func:`_fit_offsets_and_scales`.
-    ``stiffness``: (offset pull, scale pull, scale bounds).
-    Modifies ``model.scales``, ``qs`` and ``problem.offsets``; returns the offsets and the RMS (mm).
-    """
-    k_off, k_scale, bounds = stiffness
-    n_f, n_m, n_b, n_q = qs.shape[0], len(problem.body), len(model.bodies), moving.size
-    w = np.sqrt(np.where(present, problem.weights[None, :], 0.0))  # (n_f, n_m)
-    seg = problem.body
-    scales = model.scales.copy()
-    delta = offsets - scales[seg][:, None] * template
-    target = np.where(present[..., None], pos, 0.0)
-
-    def evaluate(qs_, scales_, delta_):
-        model.scales = scales_
-        model.prepare()
-        problem.offsets = scales_[seg][:, None] * template + delta_
-        x, rot, _, axis_w, origin_w = problem.markers(qs_)
-        r = (target - x) * w[..., None]
-        cost = float(np.sum(r**2) + k_off * np.sum(delta_**2) + k_scale * np.sum((scales_ - 1) ** 2))
-        return x, rot, axis_w, origin_w, r, cost
-
-    x, rot, axis_w, origin_w, r, cost = evaluate(qs, scales, delta)
-    lam = 1e-3
-    for _ in range(n_iter):
-        jac = _refine_jacobian(model, problem, x, rot, axis_w, origin_w, w, template, moving, k_off, k_scale)
-        res = np.concatenate(
-            [r.reshape(-1), -np.sqrt(k_scale) * (scales - 1), -np.sqrt(k_off) * delta.reshape(-1)]
-        )
-        h, g = jac.T @ jac, jac.T @ res
-        gain = 0.0
-        while lam <= 1e8:
-            hd = h + lam * np.diag(np.diag(h) + 1e-9)
-            try:
-                step = np.linalg.solve(hd, g)
-            except np.linalg.LinAlgError:
-                step = np.linalg.lstsq(hd, g, rcond=None)[0]
-            qs_new = qs.copy()
-            # poses are not clipped to the joint limits here: projected steps stall the joint fit,
-            # and the calibration poses only serve to place joint centres and markers
-            qs_new[:, moving] = qs[:, moving] + step[: n_f * n_q].reshape(n_f, n_q)
-            scales_new = np.clip(scales + step[n_f * n_q : n_f * n_q + n_b], *bounds)
-            delta_new = delta + step[n_f * n_q + n_b :].reshape(n_m, 3)
-            out = evaluate(qs_new, scales_new, delta_new)
-            if out[-1] <= cost:
-                qs[:], scales, delta = qs_new, scales_new, delta_new
-                x, rot, axis_w, origin_w, r, cost_new = out
-                gain, cost = cost - cost_new, cost_new
-                lam = max(lam * 0.3, 1e-9)
-                break
-            lam *= 10.0
-        if gain <= 1e-9 * cost + 1e-16:
-            break
-    evaluate(qs, scales, delta)
-    d2 = np.sum((target - x) ** 2, axis=2)[w > 0]
-    return problem.offsets.copy(), float(np.sqrt(d2.mean()) * 1000) if d2.size else float("nan")
-
-
-def _refine_jacobian(model, problem, x, rot, axis_w, origin_w, w, template, moving, k_off, k_scale):
-    """The weighted Jacobian of :func:`_joint_refine`: poses, scales, offset corrections, then priors."""
-    n_f, n_m, n_b, n_q = x.shape[0], len(problem.body), len(model.bodies), moving.size
-    seg = problem.body
-    jq = problem.jacobian(x, axis_w, origin_w)[..., moving] * w[..., None, None]  # (n_f, n_m, 3, n_q)
-    # d x_m / d s_p: the rotated unscaled offset of p's child on m's chain, and the template offset
-    js = np.zeros((n_f, n_m, n_b, 3))
-    for m in range(n_m):
-        for k in model.ancestors(int(seg[m]))[:-1]:
-            p = int(model.parents[k])
-            js[:, m, p] += rot[:, p] @ model.offsets[k]
-    js[:, np.arange(n_m), seg] += np.einsum("fmij,mj->fmi", rot[:, seg], template)
-    js = np.swapaxes(js, 2, 3) * w[..., None, None]  # (n_f, n_m, 3, n_b)
-    jd = rot[:, seg] * w[..., None, None]  # (n_f, n_m, 3, 3)
-    jac = np.zeros((n_f * n_m * 3 + n_b + 3 * n_m, n_f * n_q + n_b + 3 * n_m))
-    for f in range(n_f):
-        rows = slice(f * n_m * 3, (f + 1) * n_m * 3)
-        jac[rows, f * n_q : (f + 1) * n_q] = jq[f].reshape(-1, n_q)
-        jac[rows, n_f * n_q : n_f * n_q + n_b] = js[f].reshape(-1, n_b)
-        block = np.zeros((n_m, 3, n_m, 3))
-        block[np.arange(n_m), :, np.arange(n_m), :] = jd[f]
-        jac[rows, n_f * n_q + n_b :] = block.reshape(n_m * 3, n_m * 3)
-    base = n_f * n_m * 3
-    jac[base : base + n_b, n_f * n_q : n_f * n_q + n_b] = np.sqrt(k_scale) * np.eye(n_b)
-    jac[base + n_b :, n_f * n_q + n_b :] = np.sqrt(k_off) * np.eye(3 * n_m)
-    return jac
 
 
 def _check_observed(markers, marker_set, skeleton, model, required, allow_missing):

@@ -46,6 +46,9 @@ class FitSummary:
         limit_warnings: (DoF, fraction of frames, "lower"/"upper") of DoF on a limit.
         unobserved: required DoF no marker or bone observes (left at 0).
         undriven: other DoF held at 0.
+        down_weighted: (marker, weight, why) of markers fitted below full weight (0 < weight < 1),
+            e.g. the head and acromion markers of a segment welded to its parent (no neck or
+            shoulder-girdle DoF in the model); their residuals are expected to be larger.
         notes: further sentences (gaps filled, markers left out, ...).
     """
 
@@ -61,6 +64,7 @@ class FitSummary:
     unobserved: list[str] = field(default_factory=list)
     undriven: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    down_weighted: list[tuple[str, float, str]] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -74,9 +78,14 @@ class FitSummary:
             if self.unobserved
             else []
         )
+        low = {m: (wt, why) for m, wt, why in self.down_weighted}
         out += [
-            f"marker {m}: residual {rms:.0f} mm RMS (above {RESIDUAL_WARN_MM:.0f} mm); check its label "
-            "and template offset, or lower its weight"
+            f"marker {m}: residual {rms:.0f} mm RMS (above {RESIDUAL_WARN_MM:.0f} mm); "
+            + (
+                f"it is fitted at weight {low[m][0]:g} ({low[m][1]}), check its label and template offset"
+                if m in low
+                else "check its label and template offset, or lower its weight"
+            )
             for m, rms in self.residual_warnings
         ]
         out += [
@@ -99,6 +108,10 @@ class FitSummary:
             lines.append(f"  ... and {len(self.warnings()) - 12} more")
         if self.undriven:
             lines.append(f"  held at 0 (no marker or bone): {', '.join(self.undriven)}")
+        if self.down_weighted:
+            lines.append(
+                "  down-weighted: " + "; ".join(f"{m} {wt:g} ({why})" for m, wt, why in self.down_weighted)
+            )
         lines += [f"  note: {n}" for n in self.notes[:6]]
         if len(self.notes) > 6:
             lines.append(f"  ... and {len(self.notes) - 6} more notes")
@@ -120,6 +133,7 @@ class FitSummary:
             "limit_warnings": [list(r) for r in self.limit_warnings],
             "unobserved": list(self.unobserved),
             "undriven": list(self.undriven),
+            "down_weighted": [list(r) for r in self.down_weighted],
             "notes": list(self.notes),
         }
 
@@ -172,6 +186,27 @@ def limit_fractions(values: np.ndarray, names: list[str], lower: np.ndarray, upp
     return out
 
 
+def down_weighted_markers(marker_set, model) -> list[tuple[str, float, str]]:
+    """(marker, weight, why) of the markers of ``marker_set`` fitted at 0 < weight < 1.
+
+    ``why`` names a segment without DoF of its own in ``model`` (welded to its parent:
+    the head without a neck DoF, the clavicle without shoulder-girdle DoF), whose markers
+    follow movements the model cannot make; else "weighted in the marker set".
+    """
+    out = []
+    for md in marker_set.markers:
+        if not 0.0 < md.weight < 1.0:
+            continue
+        why = "weighted in the marker set"
+        if md.segment in model.bodies:
+            b = model.body_index(md.segment)
+            parent = int(model.parents[b])
+            if parent >= 0 and not np.any(model.dof_body == b):
+                why = f"'{md.segment}' has no DoF of its own: welded to '{model.bodies[parent]}'"
+        out.append((md.name, float(md.weight), why))
+    return out
+
+
 def summarise_fit(
     ik,
     calibration=None,
@@ -207,6 +242,7 @@ def summarise_fit(
         unobserved=list(unobserved or []),
         undriven=[d for d in ik.undriven if d not in (unobserved or [])],
         notes=list(dict.fromkeys(ik.notes)),
+        down_weighted=down_weighted_markers(ik.marker_set, model),
     )
     if emit:
         # the unobserved DoF were warned about when they were found (check_observed)

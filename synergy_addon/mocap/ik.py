@@ -37,12 +37,12 @@ from .kinematics import (
     KinematicModel,
     MarkerProblem,
     driven_dofs,
-    gauss_newton,
     matched_positions,
     model_from_skeleton,
     root_pose_guess,
 )
 from .markers import MarkerSet
+from .solver import gauss_newton
 
 
 @dataclass
@@ -204,6 +204,27 @@ def solve_ik(
         return solver.result(markers, start, notes)
 
 
+# frames of the past a block's warm start is extrapolated from
+_HISTORY = 8
+
+
+def extrapolate(frames: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Coordinates at frames ``at`` from those solved at ``frames`` ``(n,)`` -> ``q`` ``(n, n_dofs)``.
+
+    A straight line through the last two frames, or with four or more a parabola fitted
+    (least squares) to them: a smooth movement's warm start within a few tenths of a degree
+    of the solution, where two noisy frames give one off by the noise times the distance.
+    """
+    t = frames - frames[-1]
+    if t.size < 2:
+        return np.repeat(q[-1:], at.size, axis=0)
+    if t.size < 4:
+        vel = (q[-1] - q[-2]) / max(t[-1] - t[-2], 1)
+        return q[-1] + (at - frames[-1])[:, None] * vel
+    coef = np.linalg.lstsq(np.vander(t, 3), q, rcond=None)[0]
+    return np.vander(at - frames[-1], 3) @ coef
+
+
 class _Solver:
     """The state of one IK run: frames solved in order, warm-started, in small batches."""
 
@@ -241,25 +262,21 @@ class _Solver:
             for d in self.free:
                 self.unsolved.setdefault(model.dof_names[d], []).append(int(f))
         q = np.zeros(model.n_dofs) if initial_pose is None else np.asarray(initial_pose, dtype=float).copy()
-        q_prev, prev_f, last_f, k = None, 0, 0, 0
+        hist_f, hist_q, k = np.zeros(0), np.zeros((0, model.n_dofs)), 0
         while k < solvable.size:
             if cancel is not None:
                 cancel.check()
             # the first frame alone, from a root pose guess; then blocks of consecutive frames solved
-            # together (batched), each warm-started from the last solved frame plus its velocity
+            # together (batched), each warm-started by extrapolating the frames solved before it
             idx = solvable[:1] if k == 0 else solvable[k : k + block]
             if k == 0:
                 qb = self._first(idx, q, initial_pose is None, first_iter)
             else:
-                vel = np.zeros_like(q) if q_prev is None else (q - q_prev) / max(last_f - prev_f, 1)
-                q0 = np.clip(q[None] + (idx - last_f)[:, None] * vel[None], model.lower, model.upper)
+                q0 = np.clip(extrapolate(hist_f, hist_q, idx), model.lower, model.upper)
                 q0[:, ~self.driven] = 0.0
-                qb = self._block(idx, q0, q)
-            if k == 0:
-                q_prev, prev_f = None, int(idx[0])
-            else:
-                q_prev, prev_f = (qb[-2], int(idx[-2])) if idx.size > 1 else (q, last_f)
-            q, last_f = qb[-1].copy(), int(idx[-1])
+                qb = self._block(idx, q0, hist_q[-1])
+            hist_f = np.concatenate([hist_f, idx])[-_HISTORY:]
+            hist_q = np.concatenate([hist_q, qb])[-_HISTORY:]
             k += idx.size
             progress(k / solvable.size, "inverse kinematics")
 

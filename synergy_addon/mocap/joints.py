@@ -80,14 +80,15 @@ def continuous_branch(model, balls: np.ndarray, q: np.ndarray, ref: np.ndarray) 
     lo, hi = model.lower, model.upper
     wrapped = wrap_near(q[:, rot], ref[:, rot], lo[rot], hi[rot])
     q[:, rot] = np.where(np.isfinite(wrapped), wrapped, q[:, rot])
-    for trip in balls:
-        a = q[:, trip]
-        alt = wrap_near(_alternative(a), ref[:, trip], lo[trip], hi[trip])
-        inside = np.all(np.isfinite(alt), axis=1)
-        closer = np.sum((alt - ref[:, trip]) ** 2, axis=1) < np.sum((a - ref[:, trip]) ** 2, axis=1)
-        take = inside & closer
-        if take.any():
-            q[np.ix_(take, trip)] = alt[take]
+    if balls.size == 0:
+        return q
+    # all joints at once (their DoF are disjoint): (B, n_joints, 3)
+    a, r = q[:, balls], ref[:, balls]
+    alt = np.stack([a[..., 0] + np.pi, np.pi - a[..., 1], a[..., 2] + np.pi], axis=-1)
+    alt = wrap_near(alt, r, lo[balls], hi[balls])
+    inside = np.all(np.isfinite(alt), axis=-1)
+    closer = np.sum((alt - r) ** 2, axis=-1) < np.sum((a - r) ** 2, axis=-1)
+    q[:, balls] = np.where((inside & closer)[..., None], alt, a)
     return q
 
 

@@ -5,8 +5,8 @@
 numpy forward kinematics (the same composition as
 :func:`synergy_addon.character.skeleton.segment_poses`), vectorised over frames.
 :class:`MarkerProblem` attaches markers to it and gives their positions and
-analytic Jacobian; :func:`gauss_newton` is the projected, batched
-Levenberg-Marquardt used by the IK and the calibration.
+analytic Jacobian; :func:`synergy_addon.mocap.solver.gauss_newton` is the
+projected, batched Levenberg-Marquardt used by the IK and the calibration.
 
 Units: metres and radians.
 """
@@ -20,7 +20,6 @@ import numpy as np
 from ..character.skeleton import Skeleton, build_skeleton
 from ..errors import InputError
 from ..recording import MarkerRecording
-from .joints import fixed_axes, step_balls
 from .markers import MarkerSet
 
 LAB_FRAMES = {
@@ -83,6 +82,11 @@ class KinematicModel:
             for k, d in enumerate(self._rot_slots[b]):
                 if d < n_d:
                     self._dof_slot[d] = k
+        # (DoF, body, axis as a column) of the DoF in each slot of their joint (translations: slot 0)
+        self._axis_slots = []
+        for k in range(3):
+            d = np.flatnonzero(self._dof_slot == k)
+            self._axis_slots.append((d, self.dof_body[d], self.dof_axes[d][:, None, :, None]))
         depth = np.array([len(self.ancestors(b)) - 1 for b in range(n_b)])
         levels = [np.flatnonzero(depth == lv) for lv in range(1, depth.max() + 1)] if n_b > 1 else []
         self._levels = [(lv, self.parents[lv]) for lv in levels]
@@ -156,15 +160,14 @@ class KinematicModel:
             pr = rot[par]
             parent_rot[lv] = pr
             rot[lv] = pr @ local[lv]
-            pos[lv] = pos[par] + (pr * trans[lv][..., None, :]).sum(-1)
-        # world axis of each DoF: parent rotation times the rotations before it in its joint
-        before = np.where(
-            (self._dof_slot == 0)[:, None, None, None],
-            np.eye(3),
-            np.where((self._dof_slot == 1)[:, None, None, None], pre1[self.dof_body], pre2[self.dof_body]),
-        )
-        local_axis = (before * self.dof_axes[:, None, None, :]).sum(-1)
-        axis_w = (parent_rot[self.dof_body] * local_axis[..., None, :]).sum(-1)
+            pos[lv] = pos[par] + (pr @ trans[lv][..., None])[..., 0]
+        # world axis of each DoF: the parent's rotation times the rotations before it in its joint;
+        # the last rotation of a joint leaves its own axis unchanged, so its world axis is the body's
+        axis_w = np.empty((n_d, n_f, 3))
+        (d0, b0, a0), (d1, b1, a1), (d2, b2, a2) = self._axis_slots
+        axis_w[d0] = (parent_rot[b0] @ a0)[..., 0]
+        axis_w[d1] = (parent_rot[b1] @ (pre1[b1] @ a1))[..., 0]
+        axis_w[d2] = (rot[b2] @ a2)[..., 0]
         origin_w = pos[self.dof_body]
         if single:
             return rot[:, 0], pos[:, 0], axis_w[:, 0], origin_w[:, 0]
@@ -271,9 +274,6 @@ class MarkerProblem:
             self.mask[m] = np.isin(model.dof_body, anc)
         self.rot_mask = self.mask & model.dof_is_rotation[None, :]
         self.slide_mask = self.mask & ~model.dof_is_rotation[None, :]
-        self._rot_maskf = self.rot_mask[:, None, :].astype(float)
-        self._slides = np.flatnonzero(~model.dof_is_rotation)
-        self._slide_maskf = self.slide_mask[:, None, self._slides].astype(float)
 
     def markers(self, q: np.ndarray):
         """Model marker positions (m) and the FK products, for ``q`` of shape ``(n_dofs,)`` or ``(B, n_dofs)``."""
@@ -283,19 +283,31 @@ class MarkerProblem:
 
     def jacobian(self, x: np.ndarray, axis_w: np.ndarray, origin_w: np.ndarray) -> np.ndarray:
         """d(marker positions)/dq, shape ``(..., n_markers, 3, n_dofs)``."""
-        # column of a rotation DoF: a x (x_m - o) = a x x_m - a x o, written per component
-        ax = axis_w[..., None, :, :]  # (..., 1, n_dofs, 3)
-        xm = x[..., :, None, :]  # (..., n_markers, 1, 3)
-        ao = np.cross(axis_w, origin_w)[..., None, :, :]
-        out = np.empty(x.shape[:-1] + (3, axis_w.shape[-2]))
-        out[..., 0, :] = ax[..., 1] * xm[..., 2] - ax[..., 2] * xm[..., 1] - ao[..., 0]
-        out[..., 1, :] = ax[..., 2] * xm[..., 0] - ax[..., 0] * xm[..., 2] - ao[..., 1]
-        out[..., 2, :] = ax[..., 0] * xm[..., 1] - ax[..., 1] * xm[..., 0] - ao[..., 2]
-        out *= self._rot_maskf
-        if self._slides.size:
-            out[..., self._slides] = (
-                np.swapaxes(axis_w[..., self._slides, :], -1, -2)[..., None, :, :] * self._slide_maskf
-            )
+        jt = self.jacobian_t(x, axis_w, origin_w, np.arange(self.model.n_dofs))
+        return np.moveaxis(jt, -3, -1).swapaxes(-3, -2)
+
+    def jacobian_t(
+        self, x: np.ndarray, axis_w: np.ndarray, origin_w: np.ndarray, free: np.ndarray
+    ) -> np.ndarray:
+        """The Jacobian of the markers transposed, ``free`` DoF only: ``(..., n_free, 3, n_markers)``.
+
+        The column of a rotation DoF is ``a x (x_m - o) = [a]x x_m - a x o``: one batched
+        matrix product of the axes' cross-product matrices with the marker positions.
+        That of a translation DoF is its axis, for the markers it moves.
+        """
+        a, o = axis_w[..., free, :], origin_w[..., free, :]
+        sk = np.zeros(a.shape + (3,))
+        sk[..., 0, 1], sk[..., 0, 2], sk[..., 1, 2] = -a[..., 2], a[..., 1], -a[..., 0]
+        sk -= np.swapaxes(sk, -1, -2)
+        n_f = free.size
+        out = (sk.reshape(a.shape[:-2] + (3 * n_f, 3)) @ np.swapaxes(x, -1, -2)).reshape(
+            a.shape[:-2] + (n_f, 3, x.shape[-2])
+        )
+        out -= np.cross(a, o)[..., None]
+        out *= self.rot_mask.T[free][:, None, :]
+        slides = np.flatnonzero(~self.model.dof_is_rotation[free])
+        if slides.size:
+            out[..., slides, :, :] = a[..., slides, :, None] * self.slide_mask.T[free[slides]][:, None, :]
         return out
 
 
@@ -341,116 +353,6 @@ def root_pose_guess(problem: MarkerProblem, target: np.ndarray, q: np.ndarray) -
     for k in slide_dofs:
         q[k] += model.dof_axes[k] @ shift
     return q
-
-
-def gauss_newton(
-    problem: MarkerProblem,
-    target: np.ndarray,
-    w: np.ndarray,
-    q0: np.ndarray,
-    free: np.ndarray,
-    max_iter: int,
-    tol: float,
-    damping: float,
-    prior: float,
-    balls: np.ndarray | None = None,
-):
-    """Projected Levenberg-Marquardt, batched over independent frames.
-
-    ``target`` ``(B, n_markers, 3)`` (zeros where missing), ``w`` ``(B, n_markers)``
-    (sqrt weights, 0 where missing), ``q0`` ``(B, n_dofs)`` the warm start.
-    ``balls``: DoF triples moved as ball joints (:mod:`synergy_addon.mocap.joints`:
-    steps are rotations about axes held in the parent frame, no gimbal lock).
-    Returns q ``(B, n_dofs)``, model markers ``(B, n_markers, 3)``, the weighted
-    Jacobian of the free DoF ``(B, 3 n_markers, n_free)`` and the cost ``(B,)``.
-    """
-    model = problem.model
-    col = {int(d): k for k, d in enumerate(free)}
-    balls = np.array(
-        [t for t in (balls if balls is not None else []) if all(int(d) in col for d in t)], dtype=int
-    )
-    balls = balls.reshape(-1, 3)
-    # far from the singular posture the Cardan steps are well conditioned (and cheaper): only joints
-    # within 60 deg of it (middle angle beyond 30 deg from 0) are stepped as ball joints
-    balls = balls[np.any(np.abs(np.cos(q0[:, balls[:, 1]])) < 0.87, axis=0)] if balls.size else balls
-    in_ball = np.isin(free, balls.ravel())
-    n_b, n_free = q0.shape[0], free.size
-    q = q0.copy()
-    x, rot, _, axis_w, origin_w = problem.markers(q)
-    r = (target - x) * w[..., None]
-    cost = np.sum(r * r, axis=(1, 2))
-    lam = np.full(n_b, damping)
-    done = np.zeros(n_b, dtype=bool)
-    diag = np.arange(n_free)
-    jf = None
-    for _ in range(max_iter):
-        axes = fixed_axes(model, balls, rot, axis_w) if balls.size else axis_w
-        jac = problem.jacobian(x, axes, origin_w)[..., free] * w[:, :, None, None]
-        jf = jac.reshape(n_b, -1, n_free)
-        jt = np.swapaxes(jf, 1, 2)
-        h = jt @ jf
-        g = (jt @ r.reshape(n_b, -1, 1))[..., 0]
-        # a weak pull towards the warm start keeps unobservable directions still
-        # Marquardt scaling, floored so weakly observed DoF are damped too
-        hd = h[:, diag, diag]
-        h[:, diag, diag] += prior + lam[:, None] * (hd + 1e-2 * hd.mean(axis=1, keepdims=True) + 1e-12)
-        g -= prior * (q[:, free] - q0[:, free])
-        step = _limited_step(h, g, q[:, free], model.lower[free], model.upper[free], in_ball)
-        q_new = q.copy()
-        q_new[:, free] = np.clip(q[:, free] + step, model.lower[free], model.upper[free])
-        if balls.size:
-            step_balls(model, balls, rot, q, q_new, step, col)
-        x_new, rot_new, _, axis_new, origin_new = problem.markers(q_new)
-        r_new = (target - x_new) * w[..., None]
-        cost_new = np.sum(r_new * r_new, axis=(1, 2))
-        pen_new = prior * np.sum((q_new[:, free] - q0[:, free]) ** 2, axis=1)
-        total_old = cost + prior * np.sum((q[:, free] - q0[:, free]) ** 2, axis=1)
-        better = (cost_new + pen_new <= total_old) & ~done
-        moved = np.max(np.abs(q_new - q), axis=1)
-        # converged: a tiny step (accepted or not), or no longer any real decrease of the cost
-        # (a rejected step that changes the cost by a hair is also the end: it is rounding noise)
-        small_gain = np.abs(total_old - cost_new - pen_new) <= 1e-6 * total_old + 1e-14
-        q[better], x[better], r[better], cost[better] = (
-            q_new[better],
-            x_new[better],
-            r_new[better],
-            cost_new[better],
-        )
-        axis_w[better], origin_w[better], rot[better] = axis_new[better], origin_new[better], rot_new[better]
-        lam = np.where(better, np.maximum(lam * 0.3, 1e-7), np.minimum(lam * 10.0, 1e6))
-        done |= (moved < tol) | small_gain | (lam >= 1e6)
-        if done.all():
-            break
-    return q, x, jf, cost
-
-
-def _limited_step(h, g, qf, lo, hi, exempt) -> np.ndarray:
-    """The Gauss-Newton step with the joint limits as an active set.
-
-    A DoF on its bound that the step pushes outwards is held, so the other DoF
-    take a consistent step instead of a clipped one. ``exempt`` DoF (ball joints,
-    whose steps are rotations) are limited when written back instead.
-    """
-    step = solve_batch(h, g)
-    active = (((qf <= lo + 1e-12) & (step < 0)) | ((qf >= hi - 1e-12) & (step > 0))) & ~exempt
-    if active.any():
-        diag = np.arange(h.shape[1])
-        rows = np.flatnonzero(active.any(axis=1))
-        ha, ga, act = h[rows], g[rows], active[rows]
-        keep = ~act
-        ha = ha * (keep[:, :, None] & keep[:, None, :])
-        ha[:, diag, diag] += act
-        ga = np.where(keep, ga, 0.0)
-        step[rows] = solve_batch(ha, ga)
-    return step
-
-
-def solve_batch(h: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Solve h[i] x[i] = g[i] for a stack of symmetric systems (least squares if singular)."""
-    try:
-        return np.linalg.solve(h, g[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        return np.stack([np.linalg.lstsq(hb, gb, rcond=None)[0] for hb, gb in zip(h, g)])
 
 
 def driven_dofs(problem: MarkerProblem) -> np.ndarray:

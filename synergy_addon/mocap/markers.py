@@ -15,7 +15,9 @@ them) or written by a lab::
 
 and optionally ``lab_frame = "y_up"`` (the file's vertical axis, default Z)
 and a ``[model]`` table (``root``, ``dofs``, ``calibration_pose =
-"neutral"``) restricting the fit to a sub-chain of the skeleton.
+"neutral"``) restricting the fit to a sub-chain of the skeleton;
+``hip_joint_centre = "davis"`` there places the pelvis and hip joint
+centres as Plug-in Gait does (:mod:`synergy_addon.mocap.pelvis`).
 
 Segment frames follow the model convention of docs/motion.md: origin at the
 proximal joint centre, X anterior, Y to the subject's left, Z superior,
@@ -326,9 +328,17 @@ def marker_set_from_dict(data: dict, source: str = "", default_name: str = "mark
             MarkerDef(str(name), str(spec["segment"]), offset, float(weight), optional, tuple(aliases))
         )
     model = data.get("model", {})
-    if not isinstance(model, dict) or set(model) - {"root", "dofs", "calibration_pose"}:
+    if not isinstance(model, dict) or set(model) - {"root", "dofs", "calibration_pose", "hip_joint_centre"}:
         raise InputError(
-            "the [model] table takes root, dofs and calibration_pose only", path=source or None, field="model"
+            "the [model] table takes root, dofs, calibration_pose and hip_joint_centre only",
+            path=source or None,
+            field="model",
+        )
+    if model.get("hip_joint_centre", "template") not in ("template", "davis"):
+        raise InputError(
+            "hip_joint_centre must be 'davis' or 'template'",
+            path=source or None,
+            field="model.hip_joint_centre",
         )
     lab = str(data.get("lab_frame", ""))
     if lab not in ("", "z_up", "y_up"):

@@ -132,19 +132,9 @@ def read_motion_any(
         raise InputError(
             "motion files are .bvh, .c3d, .trc, .csv, .mot or .sto; convert it to one of them", path=path
         )
-    return _read_marker_motion(
-        path,
-        marker_set,
-        static,
-        skeleton,
-        lab_frame,
-        max_gap_s,
-        allow_missing,
-        offset_stiffness,
-        required_dofs,
-        progress,
-        cancel,
-    )
+    fit = dict(max_gap_s=max_gap_s, allow_missing=allow_missing, offset_stiffness=offset_stiffness)
+    fit.update(required_dofs=required_dofs, progress=progress, cancel=cancel)
+    return _read_marker_motion(path, marker_set, static, skeleton, lab_frame, fit)
 
 
 def _read_bvh_motion(path, mapping, skeleton, allow_missing, required, progress):
@@ -203,20 +193,12 @@ def _bvh_bones(bvh, mapping) -> tuple[dict[str, str], list[str]]:
     return bones, notes
 
 
-def _read_marker_motion(
-    path,
-    marker_set,
-    static,
-    skeleton,
-    lab_frame,
-    max_gap_s,
-    allow_missing,
-    offset_stiffness,
-    required,
-    progress,
-    cancel,
-):
-    """Markers (C3D, TRC, Nexus CSV) onto the model: template, calibration, IK, diagnostics."""
+def _read_marker_motion(path, marker_set, static, skeleton, lab_frame, fit: dict):
+    """Markers (C3D, TRC, Nexus CSV) onto the model: template, calibration, IK, diagnostics.
+
+    ``fit``: the keyword arguments of :func:`~synergy_addon.mocap.calibration.fit_markers`
+    (``required_dofs`` among them, which also picks the template when none is given).
+    """
     from ..io import read_markers
     from .calibration import fit_markers
 
@@ -226,23 +208,10 @@ def _read_marker_motion(
     elif marker_set is not None:
         ms = load_marker_set(marker_set)
     else:
-        ms = guess_marker_set(rec, required)
+        ms = guess_marker_set(rec, fit["required_dofs"])
     lab = lab_frame or ms.lab_frame or ("y_up" if path.suffix.lower() == ".trc" else "z_up")
     static_rec, frames = _static_spec(static, rec, path)
-    res, cal = fit_markers(
-        rec,
-        ms,
-        skeleton,
-        lab_frame=lab,
-        static=static_rec,
-        static_frames=frames,
-        max_gap_s=max_gap_s,
-        allow_missing=allow_missing,
-        offset_stiffness=offset_stiffness,
-        required_dofs=required,
-        progress=progress,
-        cancel=cancel,
-    )
+    res, cal = fit_markers(rec, ms, skeleton, lab_frame=lab, static=static_rec, static_frames=frames, **fit)
     text = res.summary.text() + "\n" + res.residual_table()
     report = MotionReport("markers", text, res, cal, ms, lab, list(res.notes), fit_summary=res.summary)
     return res.trajectory, report
