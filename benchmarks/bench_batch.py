@@ -7,10 +7,22 @@ and ``--iterations`` iterations; the C(t) stage is left out), and stated in
 the output.
 
 Printed: the machine's load average before and after each part; the wall
-time of the 12 solves one after another in this process, on the local pool
-(``--workers``) and on a ``dask.distributed.LocalCluster`` of as many
-single-threaded workers started here; the speed-up over one after another;
-the largest difference of any r^2 or VAF from the serial run; the overhead
+time of the 12 solves
+
+* one after another in this process (the reference for the results), with
+  the solver's default rollout threads (up to 2) and again with 1, which
+  shows how much of a second core one solve already uses;
+* one after another as a lab runs them today without ``synergy batch``: a
+  shell loop of ``python -m synergy_addon solve CONFIG`` processes, one per
+  session (each pays the start-up and the imports), on configs written from
+  the plan;
+* on the local pool (``--workers``) and on a ``dask.distributed.LocalCluster``
+  of as many single-threaded workers started here;
+
+the speed-up of the pool and the cluster over both ways of one after
+another, and the ceiling over the in-process one (workers x its time / the
+1-thread time: what perfect packing of 1-thread sessions on the cores would
+give); the largest difference of any r^2 or VAF from the serial run; the overhead
 per session (time a worker spent outside the sessions' own solves: its
 start, imports, dispatch and the return of the result, summed and divided
 by the sessions; beside it workers x wall minus the solves, which adds the
@@ -23,7 +35,10 @@ idle tail when fewer sessions than workers are left); and the peak memory
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,12 +47,23 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+from dataclasses import replace  # noqa: E402
+
 from synergy_addon.batch import load_plan, run_batch  # noqa: E402
 from synergy_addon.batch.runner import prepare  # noqa: E402
-from synergy_addon.batch.session import run_session  # noqa: E402
+from synergy_addon.batch.session import THREADS_ENV, run_session  # noqa: E402
+from synergy_addon.config import save_config  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 THROWING = REPO / "samples" / "configs" / "throwing.toml"
+
+
+def solver_digest() -> str:
+    """A hash of the solver's source files: processes started later import what is on disk then."""
+    h = hashlib.sha256()
+    for path in sorted((REPO / "synergy_addon").rglob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def load() -> str:
@@ -66,14 +92,48 @@ config = "{THROWING}"
     return path
 
 
-def serial(plan_path: Path, out: Path) -> tuple[float, dict]:
-    """The sessions one after another in this process (the same task, no pool)."""
+def serial(plan_path: Path, out: Path, threads: int | None = None) -> tuple[float, dict]:
+    """The sessions one after another in this process (the same task, no pool).
+
+    ``threads``: rollout threads of each session (None: the solver's default).
+    """
     plan = load_plan(plan_path)
     (out / "sessions").mkdir(parents=True)
     specs, _ = prepare(plan, out, force=True, plots=False)
     t = time.perf_counter()
-    records = {s.name: run_session(s) for s in specs}
+    records = {s.name: run_session(replace(s, threads=threads)) for s in specs}
     return time.perf_counter() - t, records
+
+
+def shell_loop(plan_path: Path, out: Path) -> tuple[float, dict]:
+    """The sessions as a lab runs them without the batch: one ``python -m synergy_addon solve`` after another.
+
+    Each session's config (the plan's overrides applied) is written with
+    ``save_config``; one shell runs the loop, in this machine's plain
+    environment (no SYNERGY_THREADS, BLAS as it comes). Returns the wall
+    time and ``{session: {"rows": [...]}}`` read back from each results.json.
+    """
+    plan = load_plan(plan_path)
+    (out / "configs").mkdir(parents=True)
+    for s in plan.sessions:
+        save_config(s.config, out / "configs" / f"{s.name}.toml")
+    loop = (
+        'for c in "$1"/configs/*.toml; do n=$(basename "$c" .toml); '
+        '"$2" -m synergy_addon solve "$c" --out "$1/sessions/$n" --no-plots --quiet || exit 1; done'
+    )
+    env = {k: v for k, v in os.environ.items() if k != THREADS_ENV}
+    t = time.perf_counter()
+    done = subprocess.run(["bash", "-c", loop, "loop", str(out), sys.executable], cwd=REPO, env=env,
+                          capture_output=True, text=True)  # fmt: skip
+    wall = time.perf_counter() - t
+    if done.returncode:
+        raise SystemExit(f"the shell loop failed:\n{done.stderr[-2000:]}")
+    records = {}
+    for s in plan.sessions:
+        doc = json.loads((out / "sessions" / s.name / "results.json").read_text(encoding="utf-8"))
+        records[s.name] = {"rows": [{"session": s.name, "stage": stage, "dof": dof, "r2": r2, "vaf": doc["vaf"]}
+                                    for stage, by_dof in doc["r2"].items() for dof, r2 in by_dof.items()]}  # fmt: skip
+    return wall, records
 
 
 def values(records: dict) -> dict:
@@ -86,6 +146,15 @@ def max_difference(a: dict, b: dict) -> float:
     if va.keys() != vb.keys():
         return float("inf")
     return max(abs(va[k] - vb[k]) for k in va)
+
+
+def worst(a: dict, b: dict) -> str:
+    """Where the largest difference is (session, stage, DoF, value), for a line that reports one."""
+    va, vb = values(a), values(b)
+    if va.keys() != vb.keys() or not va:
+        return "different sessions or rows"
+    key = max(va, key=lambda k: abs(va[k] - vb[k]))
+    return f"{'/'.join(map(str, key))}: {va[key]!r} against {vb[key]!r}"
 
 
 def overhead(records: dict, t0: float) -> float:
@@ -116,16 +185,45 @@ def idle(records: dict, t0: float, workers: int) -> float:
     return ((last - t0) * workers - busy) / len(records)
 
 
-def report(name: str, wall: float, base: float, records: dict, reference: dict) -> None:
+def report(name: str, wall: float, bases: dict[str, float], records: dict, reference: dict) -> None:
     rss = {}
     for r in records.values():
         rss[r["pid"]] = max(rss.get(r["pid"], 0.0), r["peak_rss_mb"])
     failed = [r["name"] for r in records.values() if r["status"] != "ok"]
     cpu = sum(r["cpu_s"] for r in records.values()) / len(records)
-    print(f"{name:<28} {wall:7.1f} s   speed-up {base / wall:4.2f}x   max |d r^2, d VAF| vs serial "
-          f"{max_difference(records, reference):.1e}   failed {len(failed)}")  # fmt: skip
-    print(f"{'':<28} CPU {cpu:.2f} s per session; peak RSS per worker process: max {max(rss.values()):.0f} MB "
+    threads = sorted({r.get("threads") for r in records.values()}, key=str)
+    speedups = ", ".join(f"{base / wall:4.2f}x over {label}" for label, base in bases.items())
+    print(f"{name:<34} {wall:7.1f} s   speed-up {speedups}")
+    diff = max_difference(records, reference)
+    print(f"{'':<34} max |d r^2, d VAF| vs in-process serial {diff:.1e}   "
+          f"failed {len(failed)}   rollout threads per session {threads}")  # fmt: skip
+    if diff > 1e-9:
+        print(f"{'':<34} largest at {worst(records, reference)}")
+    print(f"{'':<34} CPU {cpu:.2f} s per session; peak RSS per worker process: max {max(rss.values()):.0f} MB "
           f"over {len(rss)} processes")  # fmt: skip
+
+
+def baselines(plan: Path, tmp: Path, n: int, workers: int) -> tuple[dict, dict]:
+    """The three ways of one after another; returns ({label: wall}, the in-process records)."""
+    base, ref = serial(plan, tmp / "serial")
+    cpu = sum(r["cpu_s"] for r in ref.values()) / n
+    threads = sorted({r["threads"] for r in ref.values()})
+    print(f"{'one after another, in-process':<34} {base:7.1f} s   ({base / n:.2f} s, CPU {cpu:.2f} s per session: "
+          f"{cpu * n / base:.2f} cores busy; rollout threads {threads})   after: {load()}")  # fmt: skip
+    one, ref1 = serial(plan, tmp / "serial1", threads=1)
+    cpu1 = sum(r["cpu_s"] for r in ref1.values()) / n
+    print(f"{'  the same, 1 rollout thread':<34} {one:7.1f} s   ({one / n:.2f} s, CPU {cpu1:.2f} s per session)   "
+          f"max |d| vs default threads {max_difference(ref1, ref):.1e}   after: {load()}")  # fmt: skip
+    print(f"{'':<34} ceiling of {workers} 1-thread workers over in-process serial: "
+          f"{workers} x {base:.1f} / {one:.1f} = {workers * base / one:.2f}x")  # fmt: skip
+    loop, loop_recs = shell_loop(plan, tmp / "loop")
+    diff = max_difference(loop_recs, ref)
+    print(f"{'one after another, shell loop':<34} {loop:7.1f} s   ({loop / n:.2f} s per session: "
+          f"python -m synergy_addon solve, start-up included)   max |d| vs in-process "
+          f"{diff:.1e} (BLAS threads as they come)   after: {load()}")  # fmt: skip
+    if diff > 1e-9:
+        print(f"{'':<34} largest at {worst(loop_recs, ref)}")
+    return {"in-process serial": base, "shell loop": loop}, ref
 
 
 def main() -> int:
@@ -144,16 +242,14 @@ def main() -> int:
         print(f"{n} sessions of samples/configs/throwing.toml (N = 2, 3 x seeds 0-5), cheaper budget: "
               f"stages raw + parameters, at most {args.evaluations} simulations and {args.iterations} iterations; "
               f"{os.cpu_count()} cores, {args.workers} workers")  # fmt: skip
-        print(f"before: {load()}")
-        base, ref = serial(plan, tmp / "serial")
-        cpu = sum(r["cpu_s"] for r in ref.values()) / n
-        print(f"{'one after another':<28} {base:7.1f} s   ({base / n:.2f} s, CPU {cpu:.2f} s per session)   "
-              f"after: {load()}")  # fmt: skip
+        digest = solver_digest()
+        print(f"before: {load()}; solver source {digest}")
+        bases, ref = baselines(plan, tmp, n, args.workers)
         t0 = time.time()
         pool = run_batch(plan, tmp / "pool", workers=args.workers, force=True, progress=False, plots=False)
         recs = {r["name"]: r for r in pool.records}
-        report(f"local pool ({args.workers} processes)", pool.seconds, base, recs, ref)
-        print(f"{'':<28} workers x wall - solves: {idle(recs, t0, args.workers):.3f} s per session "
+        report(f"local pool ({args.workers} processes)", pool.seconds, bases, recs, ref)
+        print(f"{'':<34} workers x wall - solves: {idle(recs, t0, args.workers):.3f} s per session "
               f"(forks, results and the idle tail)   after: {load()}")  # fmt: skip
         t = time.perf_counter()
         with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
@@ -163,10 +259,14 @@ def main() -> int:
             dask = run_batch(plan, tmp / "dask", scheduler=cluster.scheduler_address, force=True, progress=False,
                              plots=False)  # fmt: skip
         recs = {r["name"]: r for r in dask.records}
-        report(f"Dask LocalCluster ({args.workers} workers)", dask.seconds, base, recs, ref)
-        print(f"{'':<28} overhead per session {overhead(recs, t0):.3f} s (worker imports, dispatch, result; "
+        report(f"Dask LocalCluster ({args.workers} workers)", dask.seconds, bases, recs, ref)
+        print(f"{'':<34} overhead per session {overhead(recs, t0):.3f} s (worker imports, dispatch, result; "
               f"target < 0.5 s); workers x wall - solves: {idle(recs, t0, args.workers):.3f} s per session; "
               f"cluster start {started:.1f} s (not counted)   after: {load()}")  # fmt: skip
+    if solver_digest() != digest:
+        print("the solver's source files changed during the benchmark: processes started after the change "
+              "(the shell loop, the Dask workers) ran other code; run it again on a copy of the tree")  # fmt: skip
+        return 1
     return 0
 
 

@@ -14,13 +14,15 @@ import json
 import math
 import os
 import signal
+import subprocess
 import sys
 
 import numpy as np
 import pytest
 from conftest import SAMPLES
 
-from synergy_addon.batch import load_plan, read_table, run_batch, run_session
+from synergy_addon.batch import SessionSpec, load_plan, read_table, run_batch, run_session
+from synergy_addon.batch.local import pool_threads
 from synergy_addon.batch.plan import effective_config, session_hash
 from synergy_addon.batch.summary import similarity
 from synergy_addon.cli import main
@@ -37,6 +39,9 @@ CHEAP = {
     "trials.validate": [],  # the sample validates windows 1, 6 and 12; here only two exist
 }
 CHEAP_TOML = "\n".join(f'"{k}" = {json.dumps(v)}' for k, v in CHEAP.items())
+# with a short parameter stage: its Jacobians are batched rollouts, which the rollout threads share
+ROLLOUTS = {**CHEAP, "solve.stages": ["raw", "parameters"], "solve.parameter_evaluations": 24,
+            "solve.parameter_iterations": 2}  # fmt: skip
 
 
 SESSIONS = {
@@ -111,6 +116,8 @@ def test_local_pool_faults_then_force(tmp_path):
     check_faults(first, out, ["n2", "n3", "flaky"])
     assert "SIGKILL" in table(out)["crash"][0]["error"]
     assert record(out, "flaky")["attempt"] == 2  # killed once, retried once
+    # 2 sessions side by side share the usable cores: 1 rollout thread each on 2 cores
+    assert {record(out, n)["threads"] for n in ("n2", "n3", "flaky")} == {pool_threads(2)}
     # the batch's r^2 is the solve's own: the same config solved directly gives the same numbers
     direct = run_pipeline(effective_config(THROWING, {**CHEAP}))
     batch_r2 = {r["dof"]: r["r2"] for r in table(out)["n2"]}
@@ -285,3 +292,109 @@ def test_a_session_runs_on_one_blas_thread():
     assert any("scipy" in path for path in inside)  # scipy's own OpenBLAS is limited too, not only numpy's
     if (os.cpu_count() or 1) > 1:
         assert max(blas().values()) > 1  # negative control: outside a session the limit is lifted
+
+
+def numbers(rec: dict) -> dict:
+    return {(r["stage"], r["dof"], k): r[k] for r in rec["rows"] for k in ("r2", "vaf")}
+
+
+def largest_difference(a: dict, b: dict) -> float:
+    assert a.keys() == b.keys()
+    return max(abs(a[k] - b[k]) for k in a)
+
+
+def test_a_session_gives_the_same_numbers_on_any_number_of_rollout_threads(tmp_path, monkeypatch):
+    monkeypatch.delenv("SYNERGY_THREADS", raising=False)
+    config = effective_config(THROWING, ROLLOUTS)
+    runs = {}
+    for threads in (1, 2, 3):
+        spec = SessionSpec(f"t{threads}", config, tmp_path, "h", {}, plots=False, threads=threads)
+        rec = run_session(spec)
+        assert rec["status"] == "ok" and rec["threads"] == threads, rec["error"]
+        runs[threads] = numbers(rec)
+    assert "SYNERGY_THREADS" not in os.environ  # set for the session only
+    assert {k[0] for k in runs[1]} == {"raw", "parameters"}
+    assert largest_difference(runs[1], runs[2]) < 1e-9 and largest_difference(runs[1], runs[3]) < 1e-9
+    # negative control: the comparison sees a different solve (another seed of the parameter stage's starts)
+    other = effective_config(THROWING, {**ROLLOUTS, "solve.seed": 7, "synergies.n": 3})
+    rec = run_session(SessionSpec("other", other, tmp_path, "h", {}, plots=False, threads=2))
+    assert largest_difference(runs[1], numbers(rec)) > 1e-9
+
+
+def test_rollout_threads_are_shared_out_and_the_environment_wins(monkeypatch):
+    from synergy_addon.batch.session import rollout_threads, session_threads
+    from synergy_addon.errors import InputError
+
+    monkeypatch.delenv("SYNERGY_THREADS", raising=False)
+    assert (pool_threads(2, cores=2), pool_threads(1, cores=2), pool_threads(3, cores=16)) == (1, 2, 5)
+    assert pool_threads(4, cores=2) == 1  # never none
+    with rollout_threads(3):
+        assert session_threads() == 3
+        with rollout_threads(3):  # a second session in the same worker process
+            pass
+        assert session_threads() == 3  # still set until the last session ends
+    assert "SYNERGY_THREADS" not in os.environ
+    assert session_threads() <= 2  # the solver's own default: up to 2 of the usable cores
+    monkeypatch.setenv("SYNERGY_THREADS", "4")
+    with rollout_threads(1):
+        assert session_threads() == 4  # the worker's environment wins over the batch's share
+    assert os.environ["SYNERGY_THREADS"] == "4"
+    monkeypatch.setenv("SYNERGY_THREADS", "two")
+    with pytest.raises(InputError, match="SYNERGY_THREADS"):
+        session_threads()
+
+
+NEW_MODULES = """
+import sys, json
+from synergy_addon.batch.plan import effective_config
+from synergy_addon.batch.session import SessionSpec, run_session, warm_up
+if sys.argv[1] == "warm":
+    warm_up()
+spec = SessionSpec("m", effective_config(sys.argv[2], json.loads(sys.argv[3])), sys.argv[4], "h", {}, plots=False)
+before = set(sys.modules)
+rec = run_session(spec)
+assert rec["status"] == "ok", rec["error"]
+print(json.dumps(sorted(m for m in set(sys.modules) - before if m.split(".")[0] in ("synergy_addon", "scipy", "mujoco"))))
+"""
+
+
+def test_warm_up_imports_what_a_session_needs(tmp_path):
+    """A pool process forked after :func:`warm_up` imports nothing more of the solver, scipy or MuJoCo."""
+
+    def new_modules(mode: str) -> list[str]:
+        done = subprocess.run(
+            [sys.executable, "-c", NEW_MODULES, mode, str(THROWING), json.dumps(ROLLOUTS), str(tmp_path / mode)],
+            capture_output=True, text=True, check=True, cwd=SAMPLES.parent,
+        )  # fmt: skip
+        return json.loads(done.stdout.splitlines()[-1])
+
+    assert new_modules("warm") == []
+    assert len(new_modules("cold")) > 50  # negative control: without the warm-up the session imports them
+
+
+PAGE_FAULTS = """
+import resource, numpy as np
+from synergy_addon.batch.session import roomy_malloc
+
+def faults():
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        np.ones(1 << 17).sum()  # 1 MiB, freed at once
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+faults()
+with roomy_malloc():
+    inside = faults()
+print(faults(), inside)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_a_session_reuses_freed_memory_on_a_dask_worker():
+    """With a Dask worker's MALLOC_TRIM_THRESHOLD_ every large array is mapped afresh, except in a session."""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    done = subprocess.run([sys.executable, "-c", PAGE_FAULTS], capture_output=True, text=True, check=True,
+                          env=env, cwd=SAMPLES.parent)  # fmt: skip
+    outside, inside = map(int, done.stdout.split())
+    assert outside > 200 * 200  # negative control: 256 pages faulted in per array outside the session
+    assert inside < outside / 20

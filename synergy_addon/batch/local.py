@@ -31,6 +31,11 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def pool_threads(workers: int, cores: int | None = None) -> int:
+    """Rollout threads per session when ``workers`` sessions share ``cores`` (default: the usable ones)."""
+    return max(1, (cores or default_workers()) // max(1, workers))
+
+
 def _context():
     # fork: the child has numpy, scipy and MuJoCo imported already (about a second per session saved)
     method = "fork" if sys.platform.startswith("linux") else "spawn"

@@ -23,7 +23,7 @@ import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -212,16 +212,27 @@ def _run(plan: Plan, out: Path, scheduler, workers, force, plots, task, progress
 
 
 def _records(specs, task, scheduler, workers, on_tick):
-    """The records of ``specs`` from the Dask cluster at ``scheduler``, or from the local pool."""
+    """The records of ``specs`` from the Dask cluster at ``scheduler``, or from the local pool.
+
+    Sessions side by side share the cores: on the pool each gets the usable
+    cores divided by the workers as rollout threads (1 for 2 workers on 2
+    cores, where 2 threads each would oversubscribe them); on a cluster one,
+    as each Dask worker thread stands for one core (the workers'
+    ``SYNERGY_THREADS`` changes that).
+    """
     if not specs:
         return iter(())
     if scheduler is not None:
         from .cluster import run_cluster
 
-        return run_cluster(specs, task, scheduler, on_tick=on_tick)
-    from .local import run_local
+        return run_cluster([replace(s, threads=1) for s in specs], task, scheduler, on_tick=on_tick)
+    from .local import pool_threads, run_local
+    from .session import warm_up
 
-    return run_local(specs, task, workers, on_tick=on_tick)
+    # one process forked per session: each starts with the solver imported
+    warm_up(plots=any(s.plots for s in specs))
+    threads = pool_threads(workers)
+    return run_local([replace(s, threads=threads) for s in specs], task, workers, on_tick=on_tick)
 
 
 def print_summary(result: BatchResult, stream=None) -> None:

@@ -13,11 +13,20 @@ Each start is noted in ``OUT/sessions/.NAME.attempts`` before the solve; a
 session that has already been started twice in this batch (its worker died
 both times) is not started a third time, whatever the cluster's own retry
 policy.
+
+A session runs with BLAS on one thread and, when its spec says so, with a
+given number of MuJoCo rollout threads (``SYNERGY_THREADS``, unless the
+worker's environment sets it): sessions that run side by side share the
+cores instead of each taking two. :func:`warm_up` imports what a solve needs,
+so that processes forked afterwards start with it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
+import importlib
 import io
 import json
 import math
@@ -27,6 +36,7 @@ import shutil
 import socket
 import statistics
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -41,6 +51,37 @@ from ..errors import SynergyError
 RECORD_FILE = "batch_session.json"
 RECORD_FORMAT = "synergy-control/batch-session"
 MAX_STARTS = 2  # the first try and one retry
+THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of each simulator (character.simulate.default_threads)
+
+# What a solve imports on first use (about 700 modules, mostly scipy's; 1 to 2 s of CPU): imported
+# before the local pool forks, every session process starts with them instead of importing them again.
+SOLVE_MODULES = (
+    "synergy_addon.commands.solve",
+    "synergy_addon.pipeline",
+    "synergy_addon.adaptation",
+    "synergy_addon.adaptation.objectives",
+    "synergy_addon.adaptation.parameters",
+    "synergy_addon.adaptation.results",
+    "synergy_addon.character.muscles",
+    "synergy_addon.character.simulate",
+    "synergy_addon.character.skeleton",
+    "synergy_addon.io",
+    "synergy_addon.io.limits",
+    "synergy_addon.io.opensim",
+    "synergy_addon.io.plain_csv",
+    "synergy_addon.metrics",
+    "synergy_addon.mocap.reader",
+    "synergy_addon.report",
+    "synergy_addon.synergies.channels",
+    "synergy_addon.synergies.extraction",
+    "synergy_addon.synergies.nmf",
+    "mujoco.minimize",
+    "mujoco.rollout",
+    "scipy.linalg",
+    "scipy.optimize",
+    "threadpoolctl",
+)
+PLOT_MODULES = ("synergy_addon.plots", "matplotlib.figure", "matplotlib.backends.backend_agg")
 
 
 @dataclass
@@ -54,6 +95,9 @@ class SessionSpec:
         hash: the session's content hash (:func:`plan.session_hash`).
         overrides: the plan's overrides (recorded beside the results).
         plots: write the PNG figures of each solve.
+        threads: MuJoCo rollout threads of the session's simulators (None:
+            the worker's ``SYNERGY_THREADS`` or the solver's default); a
+            ``SYNERGY_THREADS`` in the worker's environment wins.
     """
 
     name: str
@@ -62,6 +106,7 @@ class SessionSpec:
     hash: str
     overrides: dict[str, Any]
     plots: bool = True
+    threads: int | None = None
 
     @property
     def folder(self) -> Path:
@@ -247,6 +292,105 @@ def one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
+def warm_up(plots: bool = False) -> list[str]:
+    """Import the modules a solve needs (:data:`SOLVE_MODULES`, and the plots'); returns those missing.
+
+    Only an optimisation: a module that cannot be imported here (no
+    matplotlib, say) is left to the session, which reports what it lacks.
+    """
+    missing = []
+    for name in SOLVE_MODULES + (PLOT_MODULES if plots else ()):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            missing.append(name)
+    return missing
+
+
+_threads_lock = threading.Lock()
+_threads_users = 0
+
+
+@contextlib.contextmanager
+def rollout_threads(threads: int | None):
+    """``SYNERGY_THREADS=threads`` while a session runs, unless the environment sets it already.
+
+    Counted, so that sessions running in threads of one Dask worker leave it
+    set until the last of them ends.
+    """
+    global _threads_users
+    with _threads_lock:
+        own = bool(threads) and (_threads_users > 0 or not os.environ.get(THREADS_ENV, "").strip())
+        if own:
+            _threads_users += 1
+            os.environ[THREADS_ENV] = str(int(threads))
+    try:
+        yield
+    finally:
+        if own:
+            with _threads_lock:
+                _threads_users -= 1
+                if _threads_users == 0:
+                    os.environ.pop(THREADS_ENV, None)
+
+
+# glibc's mallopt parameters (malloc.h)
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+ROOMY_MMAP, ROOMY_TRIM = 32 << 20, 256 << 20  # the largest mmap threshold glibc takes on 64 bits
+_malloc_lock = threading.Lock()
+_malloc_users = 0
+
+
+def _glibc():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return libc if hasattr(libc, "mallopt") and hasattr(libc, "malloc_trim") else None
+    except OSError:
+        return None
+
+
+@contextlib.contextmanager
+def roomy_malloc():
+    """Let glibc reuse freed memory during a session where the environment told it to trim early.
+
+    A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``,
+    which also turns off glibc's sliding mmap threshold: every array over
+    128 KiB is then mapped and unmapped afresh and its pages faulted in again
+    (about three times the system CPU time of a solve, seen on the sample).
+    For the session both thresholds are raised; after the last session of
+    the process they are set back and the freed memory returned to the
+    system (``malloc_trim``). Elsewhere (no such variable, not glibc) a no-op.
+    """
+    global _malloc_users
+    trim = os.environ.get("MALLOC_TRIM_THRESHOLD_", "").strip()
+    libc = _glibc() if trim.isdigit() else None
+    if libc is not None:
+        with _malloc_lock:
+            _malloc_users += 1
+            libc.mallopt(M_MMAP_THRESHOLD, ROOMY_MMAP)
+            libc.mallopt(M_TRIM_THRESHOLD, ROOMY_TRIM)
+    try:
+        yield
+    finally:
+        if libc is not None:
+            with _malloc_lock:
+                _malloc_users -= 1
+                if _malloc_users == 0:
+                    mmap = os.environ.get("MALLOC_MMAP_THRESHOLD_", "").strip()
+                    libc.mallopt(M_MMAP_THRESHOLD, int(mmap) if mmap.isdigit() else 128 << 10)
+                    libc.mallopt(M_TRIM_THRESHOLD, int(trim))
+                    libc.malloc_trim(0)
+
+
+def session_threads() -> int:
+    """The rollout threads a simulator made now would use."""
+    from ..character.simulate import default_threads
+
+    return default_threads()
+
+
 def run_session(spec: SessionSpec, fault: Callable[[SessionSpec, int], None] | None = None) -> dict[str, Any]:
     """Solve one session and return its record (never raises for a failed solve).
 
@@ -269,7 +413,8 @@ def run_session(spec: SessionSpec, fault: Callable[[SessionSpec, int], None] | N
     try:
         if fault is not None:
             fault(spec, attempt)
-        with one_blas_thread():
+        with one_blas_thread(), rollout_threads(spec.threads), roomy_malloc():
+            where["threads"] = session_threads()
             record = _solve(spec, t0, where)
     except SynergyError as exc:
         record = failed_record(spec, str(exc), time.perf_counter() - t0)
