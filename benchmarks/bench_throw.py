@@ -74,7 +74,10 @@ def main() -> int:
         f"character loaded from {folder} in {time.perf_counter() - t:.2f} s; nthread 2, {os.cpu_count()} cores"
     )
     rows, solutions = [], []
-    header = f"{'target':<18}{'error cm':>9}{'time s':>8}  {'from':<6}{'gains':>14}{'v m/s':>7}{'turn':>7}{'corr c1,c2':>12}{'excess deg':>16}{'act':>6}"
+    header = (
+        f"{'target':<18}{'error cm':>9}{'time s':>8}  {'from':<6}{'gains':>12}{'knots x':>12}{'v m/s':>7}"
+        f"{'turn':>7}{'corr c1,c2':>15}{'excess deg':>16}{'act':>6}"
+    )
     print(header)
     for name, target in targets(character, args.quick):
         t = time.perf_counter()
@@ -92,8 +95,8 @@ def main() -> int:
         )
         print(
             f"{name:<18}{100 * s.landing_error_m:>9.2f}{dt:>8.1f}  {s.nearest_label:<6}"
-            f"{' '.join(f'{g:.3f}' for g in s.gains):>14}{s.release_speed_m_s:>7.2f}{np.rad2deg(s.yaw_rad):>+7.1f}"
-            f"{','.join(f'{r:.3f}' for r in s.correlation):>12}"
+            f"{' '.join(f'{g:.2f}' for g in s.gains):>12}{_knots(s):>12}{s.release_speed_m_s:>7.2f}"
+            f"{np.rad2deg(s.yaw_rad):>+7.1f}{','.join(f'{r:.4f}' for r in s.correlation):>15}"
             f"{','.join(f'{e:.1f}' for e in np.rad2deg(s.angle_excess_rad)):>16}{s.max_activation:>6.2f}"
         )
     err = np.array([r[0] for r in rows])
@@ -104,12 +107,13 @@ def main() -> int:
     )
     print(f"time per throw: median {np.median(times):.1f} s, worst {times.max():.1f} s (target <= 30 s)")
     print(
-        f"C(t) correlation with the nearest recorded throw: lowest {min(r[2] for r in rows):.3f} (target >= 0.8; "
-        "gains scale C(t), so its shape, and this correlation, is the recorded one's)"
+        f"C(t) correlation with the nearest recorded throw: lowest {min(r[2] for r in rows):.4f} (target >= 0.8; "
+        "gains and a smooth modulation at 4 knots per synergy, regularised towards 1)"
     )
     print(f"joint angles beyond the recorded range: worst {max(r[3] for r in rows):.1f} deg (target <= 10)")
     print(f"peak activation W C: highest {max(r[4] for r in rows):.3f} (target <= 1)")
     intensity_table(character, solutions)
+    recorded_in_model(character)
     resimulation_time(folder, solutions)
     return 0
 
@@ -132,6 +136,70 @@ def intensity_table(character, solutions) -> None:
         d = float(np.hypot(*(target[:2] - character.pivot(0)[:2])))
         p = s.motion.coefficients.max(axis=1)
         print(f"{'found from ' + s.nearest_label:<22}{d:>11.1f}{p[0]:>9.3f}{p[1]:>9.3f}")
+
+
+def _knots(s) -> str:
+    """The range of the modulation factors at the knots ('1.00' when flat)."""
+    if not s.modulation.size:
+        return "-"
+    lo, hi = float(s.modulation.min()), float(s.modulation.max())
+    return f"{lo:.2f}..{hi:.2f}"
+
+
+def recorded_in_model(character) -> None:
+    """Each recorded throw's ball in our model: released at the recorded event from the recorded
+    motion (kinematics alone) and from the character driven by the recorded C(t), landing on the
+    floor without drag and with drag (C_d 0.47), grouped by the distance the trials' names give."""
+    from synergy_addon.throw import BallSpec
+    from synergy_addon.throw.ball import flight
+
+    drag = BallSpec(drag_coefficient=0.47)
+    rows: dict[float, list[np.ndarray]] = {}
+    for k, th in enumerate(character.throws):
+        d = recorded_distance_m(th.label)
+        if d is None or th.release_event_s is None:
+            continue
+        scene = character.scene(k)
+        cand = scene.release_candidates()
+        r = int(cand[len(cand) // 2])
+        qpos, qvel = scene.roll(scene.recorded_C[None], r + 1)
+        sim = scene.ball_states(qpos[0, r], qvel[0, r])
+        row = []
+        for pos, vel in (_recorded_release(scene, r), sim):
+            for ball in (scene.ball, drag):
+                f = flight(pos, vel, scene.dt, ball, ball.radius_m)
+                row.append(np.hypot(*(f.landing[0, :2] - scene.pivot[:2])))
+            row += [np.linalg.norm(vel), np.rad2deg(np.arctan2(vel[2], np.hypot(*vel[:2]))), pos[2]]
+        rows.setdefault(d, []).append(np.array(row))
+    print(
+        "\nrecorded throws in the model, released at the recorded event (mean over the throws; landing m from"
+    )
+    print("the thrower without drag / with C_d 0.47; speed m/s, elevation deg, release height m)")
+    print(
+        f"{'recorded':<12}{'motion: land':>14}{'drag':>6}{'v':>6}{'elev':>6}{'z':>6}"
+        f"{'C(t): land':>12}{'drag':>6}{'v':>6}{'elev':>6}{'z':>6}"
+    )
+    for d, values in sorted(rows.items()):
+        m = np.mean(values, axis=0)
+        print(
+            f"{f'{d:g} m ({len(values)})':<12}{m[0]:>14.2f}{m[1]:>6.2f}{m[2]:>6.2f}{m[3]:>6.1f}{m[4]:>6.2f}"
+            f"{m[5]:>12.2f}{m[6]:>6.2f}{m[7]:>6.2f}{m[8]:>6.1f}{m[9]:>6.2f}"
+        )
+
+
+def _recorded_release(scene, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the grip point is and how fast it moves at ``step`` in the recorded motion (kinematics)."""
+    import mujoco
+
+    m = scene.model
+    d = mujoco.MjData(m)
+    hand = m.body(scene.ball.hand).id
+    points = []
+    for s in (step - 1, step, step + 1):
+        d.qpos[: scene.nq0] = scene.sim.q_desired[:, s]
+        mujoco.mj_kinematics(m, d)
+        points.append(d.xpos[hand] + d.xmat[hand].reshape(3, 3) @ scene.grip_offset)
+    return points[1], (points[2] - points[0]) / (2 * scene.dt)
 
 
 def resimulation_time(folder: Path, solutions) -> None:

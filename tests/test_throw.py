@@ -30,6 +30,7 @@ from synergy_addon.throw import (
 )
 from synergy_addon.throw.ball import flight
 from synergy_addon.throw.settings import throw_settings
+from synergy_addon.throw.shape import MAX_LOG_MODULATION, correlations, make_shape
 
 THROWS = (0, 6, 12)  # 2m_1, 4m_1, 7m_1
 CACHED = REPO / "tests" / "throw_solve"
@@ -144,6 +145,23 @@ def test_throw_lands_on_target_and_a_crippled_search_does_not(calibrated, solved
     assert "out of reach" in crippled.message
 
 
+def test_knots_reach_closer_than_gains_alone_within_the_limits(calibrated):
+    """3 m up at 4 m needs a steeper throw than the recorded ones: the knots get closer, human-like."""
+    _, ch = calibrated
+    high = distance_target(ch, 4.0, 3.0)
+    quick = {"starts": 1, "aim_rounds": 2}
+    gains_only = throw_at(ch, high, ThrowOptions(knots=0, **quick))
+    shaped = throw_at(ch, high, ThrowOptions(shape_iterations=8, **quick))
+    # negative control: without knots the closest throw is much farther
+    assert gains_only.landing_error_m > shaped.landing_error_m + 0.1
+    assert gains_only.modulation.size == 0 and np.allclose(gains_only.correlation, 1.0)
+    assert any("shape_batch" in entry for entry in shaped.log)
+    # the shape changed (the correlation is measured, not 1), within the limits
+    assert shaped.modulation.shape == (2, 4) and np.abs(np.log(shaped.modulation)).max() > 0.05
+    assert np.all(shaped.correlation >= ThrowOptions().min_correlation) and shaped.correlation.min() < 0.9999
+    assert shaped.max_activation <= 1.0 and np.all(shaped.angle_excess_rad <= np.deg2rad(10.0))
+
+
 def test_out_of_reach_targets_get_the_closest_throw_and_a_message(calibrated):
     _, ch = calibrated
     far = throw_at(ch, distance_target(ch, 40.0), ThrowOptions(grid=3, iterations=3, aim_rounds=1, starts=1))
@@ -254,6 +272,69 @@ def test_throw_command_from_a_solve_folder(solved, tmp_path, side_target):
     assert json.loads((tmp_path / "far" / "results.json").read_text())["reached"] is False
     assert main(["throw", "--from", str(tmp_path), "--distance", "4", "--out", str(tmp_path / "x")]) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_shape_is_a_smooth_positive_modulation_regularised_towards_one():
+    rate, n = 100.0, 160
+    shape = make_shape(2, n, rate, release_s=0.78, n_knots=4)
+    assert shape.size == 2 * (1 + 4)
+    np.testing.assert_allclose(shape.basis.sum(axis=0), 1.0, atol=1e-12)
+    np.testing.assert_allclose(shape.knot_times_s, [0.18, 0.48, 0.78, 1.08], atol=1e-9)
+    t = np.arange(n) / rate
+    recorded = np.vstack(
+        [0.2 + np.exp(-0.5 * ((t - 0.72) / 0.065) ** 2), 0.2 + np.exp(-0.5 * ((t - 0.32) / 0.11) ** 2)]
+    )
+    flat = shape.from_gains(np.log([[1.3, 0.8]]))
+    # equal log-modulations at every knot are a gain: the same C(t)
+    as_knots = np.zeros_like(flat)
+    as_knots[0, 2:6], as_knots[0, 6:] = np.log(1.3), np.log(0.8)
+    np.testing.assert_allclose(
+        shape.coefficients(recorded, as_knots), shape.coefficients(recorded, flat), rtol=1e-12
+    )
+    np.testing.assert_allclose(correlations(recorded, shape.coefficients(recorded, flat)), 1.0, atol=1e-12)
+    assert shape.regularisation(np.zeros((1, shape.size)))[0] == 0.0
+    # a mild modulation keeps the shape (correlation above 0.8) and is smooth; a strong one does not
+    mild = np.zeros((1, shape.size))
+    mild[0, 2:6] = [0.2, -0.2, 0.2, -0.2]
+    strong = np.zeros((1, shape.size))
+    strong[0, 2:6] = [2.0, -2.0, 2.0, -2.0]
+    C_mild, C_strong = shape.coefficients(recorded, mild), shape.coefficients(recorded, strong)
+    assert np.all(C_mild > 0) and np.all(C_strong > 0)
+    r_mild, r_strong = correlations(recorded, C_mild)[0, 0], correlations(recorded, C_strong)[0, 0]
+    assert 0.8 < r_mild < 1.0 and r_strong < r_mild
+    factor = np.log(C_mild[0, 0] / recorded[0])
+    assert np.abs(np.diff(factor)).max() < 0.05  # no step between samples: smooth
+    assert shape.regularisation(mild)[0] > 0 and shape.out_of_bounds(mild)[0] == 0
+    assert shape.out_of_bounds(strong)[0] == pytest.approx(2.0 - MAX_LOG_MODULATION)
+    # no knots: gains only
+    assert make_shape(2, n, rate, 0.78, n_knots=0).size == 2
+
+
+def test_the_held_ball_moves_with_the_fingers(calibrated):
+    """At the release the ball's velocity is the grip point's (the point the ball is welded at)."""
+    import mujoco
+
+    _, ch = calibrated
+    scene = ch.scene(2)
+    r = int(scene.release_candidates()[60])
+    qpos, qvel = scene.roll(scene.recorded_C[None], r + 2)
+    m, d = scene.model, mujoco.MjData(scene.model)
+    hand = m.body(scene.ball.hand).id
+
+    def point_velocity(offset):
+        pts = []
+        for s in (r - 1, r + 1):
+            d.qpos[:] = qpos[0, s]
+            mujoco.mj_kinematics(m, d)
+            pts.append(d.xpos[hand] + d.xmat[hand].reshape(3, 3) @ offset)
+        return (pts[1] - pts[0]) / (2 * scene.dt)
+
+    ball_v = qvel[0, r, scene.nv0 : scene.nv0 + 3]
+    assert np.linalg.norm(ball_v) > 5.0
+    np.testing.assert_allclose(ball_v, point_velocity(scene.grip_offset), atol=0.15)
+    # negative control: a point 10 cm up the hand moves otherwise
+    off = scene.grip_offset + np.array([0.0, 0.0, 0.1])
+    assert np.linalg.norm(ball_v - point_velocity(off)) > 0.3
 
 
 def test_throw_table_is_checked():

@@ -131,9 +131,14 @@ def print_summary(solution, folder: Path, stream=None) -> None:
         f"release at {solution.release_time_s:.3f} s, {solution.release_speed_m_s:.2f} m/s",
         file=stream,
     )
+    if solution.modulation.size:
+        spans = ", ".join(
+            f"c{i + 1} x{m.min():.2f}..{m.max():.2f}" for i, m in enumerate(solution.modulation)
+        )
+        print(f"modulation at the {solution.modulation.shape[1]} knots: {spans}", file=stream)
     print(
         "C(t) correlation with the recorded throw: "
-        + ", ".join(f"{r:.3f}" for r in solution.correlation)
+        + ", ".join(f"{r:.4f}" for r in solution.correlation)
         + f"; peak activation {solution.max_activation:.2f}",
         file=stream,
     )

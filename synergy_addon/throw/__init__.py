@@ -2,8 +2,9 @@
 
 The paper replays one recorded throw; here the calibrated character throws a
 ball at a target it was never recorded throwing at: the nearest recorded
-throw's C(t), each synergy scaled by a gain, the release moved within 60 ms
-of the recorded one, the recorded body turned to face the target.
+throw's C(t), each synergy scaled by a gain and smoothly reshaped at a few
+knots (:mod:`.shape`), the release moved within 60 ms of the recorded one,
+the recorded body turned to face the target.
 
 Public API:
 

@@ -6,6 +6,7 @@ Contents (docs/throw.md):
   ``reached``, ``message``, ``release_time_s`` (recording time),
   ``release_time_in_throw_s``, ``release_speed_m_s``,
   ``release_point_m``, ``release_velocity_m_s``, ``synergy_gains``,
+  ``synergy_modulation`` (knot times in the throw, s, and each synergy's factor at each knot),
   ``nearest_throw``, ``turn_deg``, ``coefficient_correlation``,
   ``max_activation``, ``angle_excess_deg``, ``recorded_range_deg``, ``plan``
   (for re-simulation), ``ball``, ``options``, ``timings_s``, ``n_rollouts``,
@@ -56,6 +57,10 @@ def results_dict(solution, character, solve: str = "") -> dict:
             "release_point_m": m.release_pos,
             "release_velocity_m_s": m.release_vel,
             "synergy_gains": solution.gains,
+            "synergy_modulation": {
+                "knot_times_s": solution.knot_times_s,
+                "factors": solution.modulation,
+            },
             "nearest_throw": {"index": solution.nearest_index, "label": solution.nearest_label},
             "turn_deg": float(np.rad2deg(solution.yaw_rad)),
             "coefficient_correlation": solution.correlation,

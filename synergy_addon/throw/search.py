@@ -1,12 +1,14 @@
 """The search: a new C(t) in synergy space that throws the ball onto a target.
 
 The new coefficients are the nearest recorded throw's, each synergy scaled
-by a gain: ``C_i(t) = g_i C_near,i(t)``, so the shape and timing of every
-synergy (the recorded person's style) is kept, and the body outside the
-muscle-driven arm replays that throw, turned about the vertical to face the
-target (:mod:`.aim`). The unknowns are the gains ``g`` (two for the paper's
-two synergies) and the release step, within 60 ms of the recorded release
-(or of the hand's peak speed when the recording has no release event).
+by a gain and reshaped by a smooth modulation at a few knots, regularised
+towards 1 (:mod:`.shape`): ``C_i(t) = C_near,i(t) exp(l_i + sum_k a_ik B_k(t))``,
+so the timing of every synergy (the recorded person's style) is kept and its
+shape stays close (a correlation of at least ``min_correlation`` with the
+recorded one); the body outside the muscle-driven arm replays that throw,
+turned about the vertical to face the target (:mod:`.aim`). The unknowns are
+the gains, the knots and the release step, within 60 ms of the recorded
+release (or of the hand's peak speed when the recording has no release event).
 
 1. **Nearest throw**: among the throws recorded at the distance nearest the
    target's (from the trials' names, '7m_3'; all throws when the names say
@@ -20,13 +22,20 @@ two synergies) and the release step, within 60 ms of the recorded release
    (the flight has a closed form, :func:`.ball.flight`). The cost is the
    squared miss plus penalties: activations ``W C`` above 1, muscle-driven
    angles outside the recorded range (less a 5 degree margin inside the
-   allowed 10), release moved from the recorded one, gains away from 1.
+   allowed 10), release moved from the recorded one, gains and knots away
+   from 1 (:class:`.problem.ThrowProblem`).
 3. **Refine**: with the release step fixed and the ball released there, the
-   miss is zeroed along the log-gain direction of its (wide central
-   difference) gradient by batched bisection, penalised gains excluded.
+   miss is zeroed by batched bisection along its (wide central difference)
+   gradient over gains and knots, scaled by their prior variances (the
+   steepest direction of the regularised objective), penalised parameters
+   excluded. For a target in the air the root is the ball's height at the
+   target's distance, on its way down.
 4. **Aim**: the body is turned so that the throw's azimuth meets the target's,
    at most ``max_turn_deg``; steps 3-4 repeat on the turned body (turning
    keeps the distance to a tenth of a millimetre).
+5. **Shape search**: when no start reaches the target, the closest goes on
+   with :func:`.shape.shape_search` (gains, knots and release together),
+   then steps 3-4.
 
 A target out of reach gets the closest throw found and a message that says
 by how much it missed; :attr:`ThrowSolution.reached` is False.
@@ -45,10 +54,10 @@ import numpy as np
 from ..progress import CancelToken, ProgressCallback, no_progress
 from .aim import azimuth, wrap_angle
 from .ball import flight
-from .character import ThrowCharacter, ThrowMotion, ThrowScene, recorded_distance_m
+from .character import ThrowCharacter, ThrowMotion, recorded_distance_m
+from .problem import ThrowProblem as _Problem
 from .replay import landing_of
-
-RANGE_MARGIN_RAD = np.deg2rad(5.0)  # the search keeps 5 of the allowed 10 degrees in reserve
+from .shape import GAIN_SCALE, shape_search
 
 
 @dataclass
@@ -63,8 +72,14 @@ class ThrowOptions:
         aim_rounds: turn-and-refine rounds.
         max_turn_deg: the most the recorded body may be turned to face the target.
         release_weight_s: a release moved by this much costs as much as a 5 cm miss.
-        freeze_gains: keep every gain at 1 (the recorded C(t); a control for tests).
+        freeze_gains: keep every gain at 1 and the modulation flat (the recorded C(t); a control).
         starts: recorded throws the search may start from in turn when one cannot reach.
+        knots: knots of each synergy's smooth modulation (0: gains only; :mod:`.shape`).
+        knot_span_s: the knots span this long before and after the recorded release, s.
+        knot_scale: a log-modulation this large costs as much as a 5 cm miss.
+        min_correlation: the least correlation of each synergy's C(t) with the recorded one.
+        shape_iterations: batches of the shape search when the miss cannot be zeroed within the limits.
+        shape_population: candidates per batch of the shape search.
     """
 
     tolerance_m: float = 0.05
@@ -76,6 +91,12 @@ class ThrowOptions:
     release_weight_s: float = 0.03
     freeze_gains: bool = False
     starts: int = 3
+    knots: int = 4
+    knot_span_s: tuple[float, float] = (0.6, 0.3)
+    knot_scale: float = 0.25
+    min_correlation: float = 0.85
+    shape_iterations: int = 12
+    shape_population: int = 16
 
 
 @dataclass
@@ -90,6 +111,8 @@ class ThrowSolution:
     nearest_index: int
     nearest_label: str
     gains: np.ndarray
+    modulation: np.ndarray
+    knot_times_s: np.ndarray
     yaw_rad: float
     motion: ThrowMotion
     recorded_coefficients: np.ndarray
@@ -110,87 +133,6 @@ class ThrowSolution:
         return float(np.linalg.norm(self.motion.release_vel))
 
 
-class _Problem:
-    """Costs of gains and release steps on one scene for one target."""
-
-    def __init__(self, scene: ThrowScene, target: np.ndarray, options: ThrowOptions, limits: np.ndarray):
-        self.scene, self.target, self.options = scene, target, options
-        self.plane_z = float(target[2]) + scene.ball.radius_m
-        self.radius_t = float(np.hypot(*(target[:2] - scene.pivot[:2])))
-        self.candidates = scene.release_candidates()
-        ev = scene.throw.release_event_s
-        self.centre = self.candidates[len(self.candidates) // 2] if ev is not None else None
-        self.limits = limits
-        self.rows = [scene.sim.dof_names.index(d) for d in scene.sim.muscle_dofs]
-        self.W = scene.character.W
-        self.peak_C = scene.recorded_C.max(axis=1)
-        self.n_rollouts = 0
-
-    def coefficients(self, log_gains: np.ndarray) -> np.ndarray:
-        """C ``(B, N, n_ctrl)`` of log-gains ``(B, N)``."""
-        return np.exp(log_gains)[:, :, None] * self.scene.recorded_C[None]
-
-    def evaluate(self, log_gains: np.ndarray, release: int | None = None) -> dict:
-        """Landing (B, n_release, 3), misses (B, n_release) and penalties (B,) of log-gains (B, N).
-
-        ``release`` None: the ball stays in the hand all along (the grid: every
-        release step at once, angles checked with a 5 degree margin); an index
-        of the candidates: the ball is released there (angles with 1 degree).
-        """
-        sc = self.scene
-        C = self.coefficients(log_gains)
-        if release is None:
-            # up to the last release step: what comes after depends on the release
-            qpos, qvel = sc.roll(C, int(self.candidates[-1]) + 1)
-            margin = RANGE_MARGIN_RAD
-        else:
-            qpos, qvel = sc.roll_released(C, int(self.candidates[release]))
-            margin = np.deg2rad(1.0)
-        self.n_rollouts += C.shape[0]
-        pos, vel = sc.ball_states(qpos[:, self.candidates], qvel[:, self.candidates])
-        b, n = pos.shape[:2]
-        f = flight(pos.reshape(-1, 3), vel.reshape(-1, 3), sc.dt, sc.ball, self.plane_z)
-        landing = f.landing.reshape(b, n, 3)
-        radial = np.hypot(landing[..., 0] - sc.pivot[0], landing[..., 1] - sc.pivot[1])
-        # a flight that never comes down to the plane misses by its distance from it, too
-        short = np.where(f.landed, 0.0, self.plane_z - f.landing[:, 2]).reshape(b, n)
-        miss = np.hypot(radial - self.radius_t, short)
-        signed = np.where(short > 0, -miss, radial - self.radius_t)
-        q = qpos[:, :, self.rows]
-        allowed = np.deg2rad(10.0) - margin
-        excess = np.maximum(q - (self.limits[:, 1] + allowed), 0) + np.maximum(
-            (self.limits[:, 0] - allowed) - q, 0
-        )
-        angle_pen = np.nan_to_num(excess.max(axis=(1, 2)), nan=10.0)
-        act_pen = np.maximum(np.einsum("mn,bnt->bmt", self.W, C).max(axis=(1, 2)) - 1.0, 0.0)
-        unstable = ~np.isfinite(qpos).all(axis=(1, 2))
-        return {
-            "landing": landing,
-            "miss": miss,
-            "signed": signed,
-            "angle": angle_pen,
-            "activation": act_pen,
-            "penalty": 10.0 * angle_pen + 10.0 * act_pen + np.where(unstable, 1e6, 0.0),
-        }
-
-    def release_cost(self) -> np.ndarray:
-        """Cost (m^2) of each release candidate for moving away from the recorded release."""
-        if self.centre is None:
-            return np.zeros(len(self.candidates))
-        dt = (self.candidates - self.centre) * self.scene.dt
-        return (0.05 * dt / self.options.release_weight_s) ** 2
-
-    def total(self, ev: dict, log_gains: np.ndarray) -> np.ndarray:
-        """Scalar cost (B, n_release) in m^2."""
-        gains_cost = (0.05 * log_gains / 0.5) ** 2
-        return (
-            ev["miss"] ** 2
-            + self.release_cost()[None]
-            + gains_cost.sum(axis=1)[:, None]
-            + (ev["penalty"] ** 2 + ev["penalty"])[:, None]
-        )
-
-
 def _grid(options: ThrowOptions, n: int) -> np.ndarray:
     if options.freeze_gains:
         return np.zeros((1, n))
@@ -199,60 +141,76 @@ def _grid(options: ThrowOptions, n: int) -> np.ndarray:
     return np.column_stack([m.ravel() for m in mesh])
 
 
-def _line(
-    problem: _Problem, log_g: np.ndarray, d: np.ndarray, a: np.ndarray, r: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Signed misses and validity (no penalty) at ``log_g + a d`` for the steps ``a`` (one batch)."""
-    ev = problem.evaluate(log_g[None] + a[:, None] * d[None], r)
-    return ev["signed"][:, r], ev["penalty"] == 0
+def _line(problem: _Problem, p: np.ndarray, d: np.ndarray, a: np.ndarray, r: int):
+    """Signed misses, validity (no penalty, on its way down), landing misses and whether
+    allowed (no penalty) at ``p + a d`` for the steps ``a`` (one batch)."""
+    ev = problem.evaluate(p[None] + a[:, None] * d[None], r)
+    allowed = ev["penalty"] == 0
+    return ev["signed"][:, r], allowed & ev["descending"][:, r], ev["miss"][:, r], allowed
 
 
 def _refine(
-    problem: _Problem, log_g: np.ndarray, r: int, options: ThrowOptions, cancel, log: list
-) -> np.ndarray:
-    """Zero the miss along one direction of the log-gains, the ball released at candidate ``r``.
+    problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, log: list
+) -> tuple[np.ndarray, bool]:
+    """Zero the miss along one direction of the parameters, the ball released at candidate ``r``.
 
-    The landing is not smooth at the millimetre scale (a joint touching its
-    limit for one step more or less shifts it), so the slope comes from wide
-    central differences and the root from batched bisection, which only needs
-    the sign of the miss: 7 evaluations per batch, each batch shrinking the
-    bracket 6 times.
+    The direction is the steepest for the regularised objective: the miss's
+    gradient scaled by each parameter's prior variance (gains and knots,
+    :class:`.shape.Shape`). The landing is not smooth at the millimetre scale
+    (a joint touching its limit for one step more or less shifts it), so the
+    slope comes from wide central differences and the root from batched
+    bisection, which only needs the sign of the miss: 7 evaluations per batch,
+    each batch shrinking the bracket 6 times. Returns the parameters and
+    whether a root was bracketed.
     """
     if options.freeze_gains or options.iterations == 0:
-        return log_g
-    n = log_g.size
-    h = 0.02
-    probes = np.concatenate([log_g[None] + h * np.eye(n), log_g[None] - h * np.eye(n)])
+        return p, False
+    n = p.size
+    sigma = problem.shape.scales
+    h = 0.04 * sigma
+    probes = np.concatenate([p[None] + np.diag(h), p[None] - np.diag(h)])
     ev = problem.evaluate(probes, r)
     grad = (ev["signed"][:n, r] - ev["signed"][n:, r]) / (2 * h)
     if not np.all(np.isfinite(grad)) or np.linalg.norm(grad) < 1e-9:
-        return log_g
-    d = -grad / np.linalg.norm(grad)
+        return p, False
+    d = -(sigma**2) * grad
+    d /= GAIN_SCALE * np.linalg.norm(d / sigma)
     a = np.linspace(-0.4, 0.4, 13)
-    f, ok = _line(problem, log_g, d, a, r)
+    f, ok, miss, allowed = _line(problem, p, d, a, r)
     lo, hi = _bracket(a, f, ok)
     if lo is None:
-        # no sign change among the allowed gains: the closest allowed throw
-        best = int(np.argmin(np.where(ok, np.abs(f), np.inf))) if ok.any() else a.size // 2
-        log.append(
-            {"line": "no root", "gains": np.exp(log_g + a[best] * d).tolist(), "miss_m": float(abs(f[best]))}
-        )
-        return log_g + a[best] * d
+        # no sign change among the allowed parameters: the closest allowed landing
+        best, zero = int(np.argmin(np.where(allowed, miss, np.inf))), a.size // 2
+        if not allowed[best] or (allowed[zero] and miss[zero] <= miss[best]):
+            best = zero
+        log.append({"line": "no root", **_entry(problem, p + a[best] * d, miss[best])})
+        return p + a[best] * d, False
+    j = int(np.argmin(np.where(ok, np.abs(f), np.inf)))
+    best_a, best_f = a[j], abs(f[j])
     for it in range(max(1, options.iterations // 3)):
         if cancel is not None:
             cancel.check()
         inner = np.linspace(lo, hi, 7)
-        fi, oki = _line(problem, log_g, d, inner, r)
+        fi, oki, mi, _ = _line(problem, p, d, inner, r)
         nlo, nhi = _bracket(inner, fi, oki)
         k = int(np.argmin(np.where(oki, np.abs(fi), np.inf)))
-        log.append(
-            {"iteration": it + 1, "gains": np.exp(log_g + inner[k] * d).tolist(), "miss_m": float(abs(fi[k]))}
-        )
-        best_a = inner[k]
-        if nlo is None or abs(fi[k]) < 1e-3:
+        log.append({"iteration": it + 1, **_entry(problem, p + inner[k] * d, mi[k])})
+        if oki[k] and abs(fi[k]) < best_f:
+            best_a, best_f = inner[k], abs(fi[k])
+        if nlo is None or best_f < 1e-3:
             break
         lo, hi = nlo, nhi
-    return log_g + best_a * d
+    return p + best_a * d, True
+
+
+def _entry(problem: _Problem, p: np.ndarray, miss: float) -> dict:
+    """A search-log entry: gains, modulation at the knots and the miss."""
+    log_g, a = problem.shape.split(p)
+    return {
+        "gains": np.exp(log_g[0]).tolist(),
+        "modulation": np.exp(a[0]).tolist(),
+        "miss_m": float(abs(miss)),
+    }
 
 
 def _bracket(a: np.ndarray, f: np.ndarray, ok: np.ndarray) -> tuple[float | None, float | None]:
@@ -277,10 +235,10 @@ def _starts(character: ThrowCharacter, target: np.ndarray, options: ThrowOptions
     """
     dist = float(np.hypot(*(target[:2] - character.pivot(0)[:2])))
     labelled = [recorded_distance_m(t.label) for t in character.throws]
-    zero = np.zeros((1, character.W.shape[1]))
 
     def cost(k: int) -> float:
         problem = _Problem(character.scene(k), target, options, limits)
+        zero = problem.shape.from_gains(np.zeros(character.W.shape[1]))
         return float(problem.total(problem.evaluate(zero), zero).min())
 
     if all(d is not None for d in labelled):
@@ -294,33 +252,33 @@ def _starts(character: ThrowCharacter, target: np.ndarray, options: ThrowOptions
             yield k, len(costs) if j == 0 else 0
 
 
-def _search_from(character, k, target, options, limits, progress, cancel):
-    """Grid, refinement and aiming from recorded throw ``k``: (problem, log-gains, motion, rollouts, log, timings)."""
+def _search_from(character, k, target, options, limits, progress, cancel, start=None):
+    """Grid, refinement and aiming from recorded throw ``k``: (problem, parameters, motion, rollouts, log,
+    timings). ``start``: a found throw's (parameters, release candidate, yaw, log) to go on from with the
+    shape search (:func:`_aim_miss`) instead of the grid."""
     n = character.W.shape[1]
-    yaw, log_g, r, log, rolls, timings = 0.0, np.zeros(n), 0, [], 0, {}
+    yaw, p, r, log, rolls, timings, rooted = 0.0, None, 0, [], 0, {}, False
+    if start is not None:
+        p, r, yaw, log = start[0], start[1], start[2], list(start[3])
     max_turn = np.deg2rad(options.max_turn_deg)
     for round_ in range(max(1, options.aim_rounds)):
         t = time.perf_counter()
         problem = _Problem(character.scene(k, yaw), target, options, limits)
         progress(round_ / max(1, options.aim_rounds), f"aiming, round {round_ + 1}")
-        if round_ == 0:
-            grid = _grid(options, n)
+        if round_ == 0 and start is None:
+            grid = problem.shape.from_gains(_grid(options, n))
             ev = problem.evaluate(grid)
             cost = problem.total(ev, grid)
             i, r = np.unravel_index(int(np.argmin(cost)), cost.shape)
-            log_g = grid[i]
-            log.append(
-                {
-                    "grid": int(grid.shape[0]),
-                    "gains": np.exp(log_g).tolist(),
-                    "miss_m": float(ev["miss"][i, r]),
-                }
-            )
-        if round_ == 0 or abs(float(problem.evaluate(log_g[None], int(r))["signed"][0, r])) > 1e-3:
-            log_g = _refine(problem, log_g, int(r), options, cancel, log)
+            p = grid[i]
+            log.append({"grid": int(grid.shape[0]), **_entry(problem, p, ev["miss"][i, r])})
+        # after turning, the miss is zeroed again only where a root was found (else it cannot be)
+        if round_ == 0 or (rooted and abs(float(problem.evaluate(p[None], int(r))["signed"][0, r])) > 1e-3):
+            reshape = round_ == 0 and start is not None
+            p, r, rooted = _aim_miss(problem, p, int(r), options, cancel, log, reshape=reshape)
         rolls += problem.n_rollouts
         timings[f"round_{round_ + 1}"] = time.perf_counter() - t
-        C = problem.coefficients(log_g[None])[0]
+        C = problem.coefficients(p[None])[0]
         motion = problem.scene.simulate(C, int(problem.candidates[r]), problem.plane_z)
         pivot = problem.scene.pivot
         turn = wrap_angle(azimuth(target - pivot) - azimuth(motion.ball_centre_at_landing - pivot))
@@ -329,7 +287,26 @@ def _search_from(character, k, target, options, limits, progress, cancel):
         if np.linalg.norm(landing - target) < 1e-3 or abs(new_yaw - yaw) < 1e-7:
             break
         yaw = new_yaw
-    return problem, log_g, motion, rolls, log, timings
+    return problem, p, motion, rolls, log, timings
+
+
+def _aim_miss(problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, log, reshape=True):
+    """Zero the miss from ``p`` released at candidate ``r``: bisection along the gradient or, where
+    the limits stopped it, the shape search over gains, knots and release (:func:`.shape.shape_search`),
+    then bisection from there (``reshape``: once, on the best throw found without it; turning
+    the body keeps the distance). Returns the parameters, the release candidate and whether a root was
+    found."""
+    if not (reshape and problem.shape.n_knots and options.shape_iterations):
+        p, rooted = _refine(problem, p, r, options, cancel, log)
+        return p, r, rooted
+    # reshaping goes on from a throw whose miss the bisection could not zero: straight to the search
+    q, r2 = shape_search(problem, p, options, log, cancel)
+    q, rooted = _refine(problem, q, r2, options, cancel, log)
+    old, new = problem.evaluate(p[None], r), problem.evaluate(q[None], r2)
+    # keep the shape search's throw only where it comes closer within the limits
+    if new["penalty"][0] == 0 and new["miss"][0, r2] < old["miss"][0, r]:
+        return q, r2, rooted
+    return p, r, False
 
 
 def throw_at(
@@ -343,7 +320,9 @@ def throw_at(
 
     It starts from the nearest recorded throw; when that cannot reach the
     target, from the best throw of the next-nearest recorded distances (at
-    most three in all), and keeps the closest landing.
+    most three in all), and keeps the closest landing. When none reaches
+    it, the closest goes on with the shape search (gains, knots and release
+    together, :func:`.shape.shape_search`).
     """
     from ..progress import subrange
 
@@ -361,7 +340,7 @@ def throw_at(
         if cancel is not None:
             cancel.check()
         found = _search_from(
-            character, k, target, options, limits, subrange(progress, 0.1 + 0.3 * j, 0.4 + 0.3 * j), cancel
+            character, k, target, options, limits, subrange(progress, 0.1 + 0.2 * j, 0.3 + 0.2 * j), cancel
         )
         rolls += found[3]
         timings.update({f"{character.throws[k].label}:{key}": v for key, v in found[5].items()})
@@ -370,15 +349,26 @@ def throw_at(
             best = (error, k, found)
         if error <= options.tolerance_m or j + 1 >= options.starts:
             break
+    if best[0] > options.tolerance_m and best[2][0].shape.n_knots and options.shape_iterations:
+        error, k, (problem, p, motion, _, log, _) = best
+        start = (p, int(np.searchsorted(problem.candidates, motion.release_step)), problem.scene.yaw, log)
+        found = _search_from(
+            character, k, target, options, limits, subrange(progress, 0.7, 1.0), cancel, start=start
+        )
+        rolls += found[3]
+        timings.update({f"{character.throws[k].label}:shape:{key}": v for key, v in found[5].items()})
+        new_error = float(np.linalg.norm(landing_of(found[2], character.ball.radius_m) - target))
+        if new_error < error:
+            best = (new_error, k, found)
     timings["total"] = time.perf_counter() - t0
     progress(1.0, "done")
-    _, k, (problem, log_g, motion, _, log, _) = best
+    _, k, (problem, p, motion, _, log, _) = best
     return _solution(
-        character, problem, target, k, log_g, problem.scene.yaw, motion, limits, rolls, timings, log, options
+        character, problem, target, k, p, problem.scene.yaw, motion, limits, rolls, timings, log, options
     )
 
 
-def _solution(character, problem, target, k, log_g, yaw, motion, limits, rolls, timings, log, options):
+def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timings, log, options):
     landing = landing_of(motion, problem.scene.ball.radius_m)
     error = float(np.linalg.norm(landing - target))
     recorded = problem.scene.recorded_C
@@ -404,7 +394,9 @@ def _solution(character, problem, target, k, log_g, yaw, motion, limits, rolls, 
         message=message,
         nearest_index=k,
         nearest_label=character.throws[k].label,
-        gains=np.exp(log_g),
+        gains=np.exp(problem.shape.split(p)[0][0]),
+        modulation=np.exp(problem.shape.split(p)[1][0]),
+        knot_times_s=problem.shape.knot_times_s.copy(),
         yaw_rad=float(yaw),
         motion=motion,
         recorded_coefficients=recorded,

@@ -13,6 +13,11 @@ Every key is optional (docs/throw.md)::
     iterations = 12              # Gauss-Newton iterations
     max_turn_deg = 60.0          # how far the recorded body may turn to face the target
     starts = 3                   # recorded throws to start from in turn when one cannot reach
+    knots = 4                    # knots of each synergy's smooth modulation (0: gains only)
+    knot_scale = 0.25            # a log-modulation this large costs as much as a 5 cm miss
+    min_correlation = 0.85       # least correlation of each synergy's C(t) with the recorded one
+    shape_iterations = 12        # batches of the shape search when no start reaches (0: none)
+    shape_population = 16        # candidates per batch
 
 The solve's own loader passes the table over (``config.EXTRA_TABLES``); it is
 read here from the same file.
@@ -42,7 +47,21 @@ _OPTION_KEYS = {
     "starts": ("starts", 1, 10),
     "max_turn_deg": ("max_turn_deg", 0.0, 180.0),
     "release_weight_s": ("release_weight_s", 1e-3, 1.0),
+    "knots": ("knots", 0, 8),
+    "knot_scale": ("knot_scale", 0.01, 2.0),
+    "min_correlation": ("min_correlation", 0.0, 1.0),
+    "shape_iterations": ("shape_iterations", 0, 100),
+    "shape_population": ("shape_population", 4, 128),
 }
+_INTEGER_KEYS = (
+    "grid",
+    "iterations",
+    "aim_rounds",
+    "starts",
+    "knots",
+    "shape_iterations",
+    "shape_population",
+)
 
 
 def read_throw_table(path: str | Path | None) -> dict:
@@ -79,7 +98,7 @@ def throw_settings(table: dict, source=None) -> tuple[BallSpec, ThrowOptions]:
             options = replace(options, gain_range=(float(value[0]), float(value[1])))
             continue
         name, lo, hi = _BALL_KEYS.get(key) or _OPTION_KEYS[key]
-        integer = key in ("grid", "iterations", "aim_rounds", "starts")
+        integer = key in _INTEGER_KEYS
         if not _number(value) or (integer and int(value) != value) or not lo <= value <= hi:
             kind = "a whole number" if integer else "a number"
             raise ConfigError(
