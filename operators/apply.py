@@ -1,5 +1,6 @@
 """Character and Results operators: build the built-in character, key a
-stored result onto it (or onto an imported armature), show the activations.
+stored result onto it (or onto an imported armature, or through it onto a
+Rigify control rig), show the activations.
 
 *Apply to Armature* keys every stored stage, each in its own action and NLA
 track (see :mod:`.timeline`), on whole frames; the chosen stage is the
@@ -23,7 +24,7 @@ from .body import (
     set_body_opacity,
     solid_view_attribute_colours,
 )
-from .safety import guarded, idle, require
+from .safety import IdleOperator, guarded, idle, require
 from .solve import RESULTS, has_results
 
 HAND = "hand_r"  # the throwing hand's segment
@@ -65,16 +66,11 @@ def _result_muscles(scene) -> list[str] | None:
     return mapped or None
 
 
-class SYNERGY_OT_build_character(bpy.types.Operator):
+class SYNERGY_OT_build_character(IdleOperator, bpy.types.Operator):
     """Create the built-in full-body armature and body mesh at the subject's height and mass"""
 
     bl_idname = "synergy.build_character"
     bl_label = "Build Full-Body Character"
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context):
-        return idle(cls)
 
     @guarded
     def execute(self, context):
@@ -105,8 +101,10 @@ def recorded_q(skeleton, meta: dict, data: dict, times: np.ndarray) -> np.ndarra
             q[names.index(name)] = np.interp(times, data["motion.time_s"], data["motion.values"][row])
     from ..synergy_addon.character.contact import ground_contact
 
-    # feet on the floor: the pelvis moves so no foot goes under it and the planted one stays put
-    return ground_contact(skeleton, q)
+    # feet on the floor: the pelvis moves so no foot goes under it, the legs keep planted feet in
+    # place; its speeds and fade times are in seconds, so it needs the rate of these frames
+    rate_hz = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else 100.0
+    return ground_contact(skeleton, q, rate_hz=rate_hz)
 
 
 def _stage_q(skeleton, meta, data, stage, times, q_rec) -> np.ndarray:
@@ -237,6 +235,45 @@ def key_curves(scene, meta, data, stage, times, t0) -> None:
     )
 
 
+def rigify_target(scene, arm):
+    """The Rigify rig to bake onto (None: key ``arm`` only); InputError before anything is written."""
+    from . import retarget
+
+    s = scene.synergy
+    rig = s.rigify_rig
+    if rig is None and retarget.is_rigify(arm):
+        raise InputError(
+            f"'{arm.name}' is a Rigify rig: pick it as 'Rigify rig' and the built-in armature "
+            "(Build Full-Body Character) as 'Armature' in the Character panel"
+        )
+    if rig is None:
+        return None
+    if not retarget.is_rigify(rig):
+        raise InputError(
+            f"'{rig.name}' is not a Rigify rig of the built-in armature (no ORG- bones with FK controls); "
+            "generate one with Rigify's Generate Rig from the armature of Build Full-Body Character"
+        )
+    if arm is not None and "synergy_skeleton" not in arm:
+        raise InputError(
+            f"the Rigify rig '{rig.name}' is keyed through the built-in armature, but 'Armature' is "
+            f"'{arm.name}'; pick the armature of Build Full-Body Character (or clear it to build one)"
+        )
+    return rig
+
+
+def key_rigify_rig(scene, rig, arm, actions, stage: str, times, t0) -> list[tuple[str, object]]:
+    """Every stage the built-in armature ``arm`` plays, baked onto the Rigify rig, one NLA track each."""
+    from . import animation, retarget
+
+    _clear_previous(rig, [f"{rig.name} {st}" for st, _ in actions])
+    # whole frames (bake_times makes them): no sub-frame evaluation from rounding noise
+    frames = np.round(animation.frames_for_times(times, scene, t0))
+    baked = retarget.key_rigify_stages(scene, rig, arm, actions, frames)
+    timeline.stage_tracks(rig, baked, stage, scene.frame_start)
+    animation.assign_action(rig, baked[-1][1])
+    return baked
+
+
 def hand_bone(scene, arm, skeleton) -> str:
     """The bone of the throwing hand on ``arm`` ("" when none is mapped)."""
     if "synergy_skeleton" in arm:
@@ -250,12 +287,19 @@ def hand_bone(scene, arm, skeleton) -> str:
 
 
 def apply_result(context, stage: str) -> tuple[object, str]:
-    """Key every stored stage (``stage`` active), markers and ball; returns the armature and its action name."""
+    """Key every stored stage (``stage`` active), markers and ball; returns the target and its action name.
+
+    With a Rigify rig picked (``scene.synergy.rigify_rig``), the built-in
+    armature is keyed as usual and each stage it plays is baked onto the
+    rig's controls (:func:`.retarget.key_rigify_stages`), one NLA track per
+    stage on both.
+    """
     scene = context.scene
     s = scene.synergy
     meta = store.meta(scene, RESULTS)
     data = store.arrays(scene, RESULTS)
     order = [st for st in meta["stages"] if st != stage] + [stage]
+    rig = rigify_target(scene, s.armature)  # refused here, before anything is written
     arm, body, skeleton, _ = ensure_character(context, meta["summary"]["synergies"]["muscles"])
     t_sim = data[f"{stage}.time_s"]
     t0, t1 = float(t_sim[0]), float(t_sim[-1])
@@ -264,9 +308,13 @@ def apply_result(context, stage: str) -> tuple[object, str]:
         actions = key_builtin(scene, arm, skeleton, meta, data, order, times, t0)
     else:
         actions = key_imported_stages(scene, arm, skeleton, meta, data, order, times, t0)
-    timeline.stage_tracks(arm, actions, stage, scene.frame_start)
     from . import animation
 
+    target, target_action = arm, actions[-1][1]
+    if rig is not None:
+        # baked before the built-in armature gets its NLA tracks: only each stage's action plays
+        target, target_action = rig, key_rigify_rig(scene, rig, arm, actions, stage, times, t0)[-1][1]
+    timeline.stage_tracks(arm, actions, stage, scene.frame_start)
     animation.assign_action(arm, actions[-1][1])
     body_actions = key_body(scene, body, meta, data, order, times, t0)
     if body_actions:
@@ -281,7 +329,7 @@ def apply_result(context, stage: str) -> tuple[object, str]:
     bone = hand_bone(scene, arm, skeleton)
     if release and bone:
         timeline.animate_ball(scene, arm, bone, timeline.event_frame(scene, release[0], t0))
-    return arm, actions[-1][1].name
+    return target, target_action.name
 
 
 def _is_release(label: str) -> bool:

@@ -354,3 +354,143 @@ def key_imported(
         animation.key_path(action, arm, f'pose.bones["{b.name}"].{prop}', frames, values, group=b.name)
     action["synergy_stage"] = action_name
     return action
+
+
+# ----------------------------------------------------------------------------- Rigify control rigs
+
+
+def rigify_levels(arm) -> list:
+    """The controls of a Rigify rig to key (see :func:`synergy_addon.character.rig.rigify_controls`)."""
+    from ..synergy_addon.character.rig import rigify_controls
+
+    return rigify_controls([b.name for b in arm.data.bones])
+
+
+def is_rigify(arm) -> bool:
+    """Whether ``arm`` is a Rigify rig generated from the built-in armature (its ORG- bones and controls)."""
+    return arm is not None and arm.type == "ARMATURE" and bool(rigify_levels(arm))
+
+
+def _check_rigify(rig, source, levels) -> None:
+    from ..synergy_addon.errors import InputError
+
+    if not levels:
+        raise InputError(
+            f"'{rig.name}' is not a Rigify rig of the built-in armature (no ORG- bones with FK controls); "
+            "generate one with Rigify's Generate Rig from the armature of Build Full-Body Character"
+        )
+    missing = sorted({b for level in levels for _, b in level if b not in source.pose.bones})
+    missing += sorted({c for level in levels for c, _ in level if c not in rig.pose.bones})
+    if missing:
+        raise InputError(
+            f"bones {', '.join(missing)} are missing from '{source.name}' or '{rig.name}'; "
+            "generate the rig again from the built-in armature"
+        )
+
+
+def _snap_frame(rig, source, levels) -> None:
+    """Put each control where its metarig bone of ``source`` is now, level by level (parents first)."""
+    to_rig = rig.matrix_world.inverted() @ source.matrix_world
+    for level in levels:
+        for control, bone in level:
+            src = source.pose.bones[bone]
+            # the bone's move from its rest pose, carried rigidly onto the control's rest
+            moved = src.matrix @ src.bone.matrix_local.inverted()
+            rest = rig.data.bones[control].matrix_local
+            rig.pose.bones[control].matrix = to_rig @ moved @ to_rig.inverted() @ rest
+        bpy.context.view_layer.update()
+
+
+def _basis_values(pb, prev) -> tuple[list[float], list[float]]:
+    """Location and rotation (in the bone's rotation mode, continuous with ``prev``) of its pose basis."""
+    basis = pb.matrix_basis
+    if pb.rotation_mode == "QUATERNION":
+        rot = basis.to_quaternion()
+        if prev is not None:
+            rot.make_compatible(Quaternion(prev))
+    elif pb.rotation_mode == "AXIS_ANGLE":
+        axis, angle = basis.to_quaternion().to_axis_angle()
+        return list(basis.to_translation()), [angle, *axis]
+    else:
+        rot = (
+            basis.to_euler(pb.rotation_mode)
+            if prev is None
+            else basis.to_euler(pb.rotation_mode, Euler(prev))
+        )
+    return list(basis.to_translation()), list(rot)
+
+
+def key_rigify(rig, source, scene, frames: np.ndarray, action_name: str, levels=None):
+    """Key the pose ``source`` (the built-in armature) plays at ``frames`` onto the Rigify rig ``rig``.
+
+    Baked onto the animator's controls (the limbs' FK controls, with the
+    IK/FK switches keyed to FK; the spine's torso, FK and tweak controls), one
+    key per frame, by snapping each control to its metarig bone, parents
+    first. ``levels`` overrides the detected map (``[[(control, metarig
+    bone), ...], ...]``). Rigify's ORG- and DEF- bones then follow the
+    controls. Returns the new action. Raises InputError (nothing written)
+    when ``rig`` is not a Rigify rig of the built-in armature.
+    """
+    from ..synergy_addon.character.rig import RIGIFY_FK_SWITCHES
+
+    levels = rigify_levels(rig) if levels is None else levels
+    _check_rigify(rig, source, levels)
+    if rig.animation_data is not None:
+        rig.animation_data.action = None
+    controls = [c for level in levels for c, _ in level]
+    for c in controls:
+        rig.pose.bones[c].matrix_basis = Matrix.Identity(4)
+    switches = [(b, p) for b, p in RIGIFY_FK_SWITCHES if b in rig.pose.bones and p in rig.pose.bones[b]]
+    for b, p in switches:
+        rig.pose.bones[b][p] = 1.0
+    frames = np.asarray(frames, dtype=float)
+    loc = {c: [] for c in controls}
+    rot = {c: [] for c in controls}
+    current = scene.frame_current
+    try:
+        for frame in frames:
+            scene.frame_set(int(np.floor(frame)), subframe=float(frame - np.floor(frame)))
+            _snap_frame(rig, source, levels)
+            for c in controls:
+                where, turn = _basis_values(rig.pose.bones[c], rot[c][-1] if rot[c] else None)
+                loc[c].append(where)
+                rot[c].append(turn)
+    finally:
+        scene.frame_set(current)
+    action = animation.copy_action(None, rig, action_name)
+    for c in controls:
+        pb = rig.pose.bones[c]
+        prop = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
+            pb.rotation_mode, "rotation_euler"
+        )
+        base = f'pose.bones["{c}"]'
+        animation.key_path(action, rig, f"{base}.{prop}", frames, np.array(rot[c]).T, group=c)
+        animation.key_path(action, rig, f"{base}.location", frames, np.array(loc[c]).T, group=c)
+    for b, p in switches:
+        animation.key_path(action, rig, f'pose.bones["{b}"]["{p}"]', frames[:1], np.ones((1, 1)), group=b)
+    action["synergy_stage"] = action_name
+    return action
+
+
+def key_rigify_stages(scene, rig, source, stage_actions, frames: np.ndarray) -> list:
+    """Each stage's action of the built-in armature ``source`` baked onto the Rigify rig ``rig``.
+
+    ``stage_actions``: ``[(stage, action), ...]`` as *Apply to Armature* makes
+    them (the chosen stage last); returns ``[(stage, rig action), ...]`` with
+    the actions named ``<rig> <stage>``, for :func:`.timeline.stage_tracks`.
+    The source keeps its active action.
+    """
+    levels = rigify_levels(rig)
+    _check_rigify(rig, source, levels)
+    keep = source.animation_data.action if source.animation_data else None
+    out = []
+    try:
+        for stage, action in stage_actions:
+            animation.assign_action(source, action)
+            baked = key_rigify(rig, source, scene, frames, f"{rig.name} {stage}", levels=levels)
+            baked["synergy_stage"] = stage
+            out.append((stage, baked))
+    finally:
+        if keep is not None:
+            animation.assign_action(source, keep)
+    return out

@@ -2,13 +2,22 @@
 installed into a fresh user extension repository of the bpy module, enabled,
 and used (an operator of the installed copy runs).
 
+The zip alone is also tried the way a user's Blender has it: in a Python
+that refuses every package of the development environment (``.venv``) except
+what Blender itself ships (the bpy module and its numpy), so scipy and MuJoCo
+can only come from the zip's wheels; there the bundled sample is loaded and
+solved. The same run with the MuJoCo wheel taken out of the zip must fail.
+
 Wheels are downloaded once into wheels/ (gitignored) and reused."""
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import subprocess
 import sys
+import sysconfig
 import tomllib
 import zipfile
 from pathlib import Path
@@ -59,6 +68,15 @@ def test_zip_holds_the_extension_and_its_wheels(linux_zip):
     assert manifest["platforms"] == ["linux-x64"]
     assert sorted(manifest["wheels"]) == sorted(f"./{w}" for w in wheels)
     assert len(manifest["permissions"]["files"]) <= 64
+    # the sample for Load Sample, within its budget of the zip
+    sample = {n: z.getinfo(n).compress_size for n in names if n.startswith("sample/")}
+    assert sorted(sample) == [
+        "sample/README.md",
+        "sample/throwing_sample.c3d",
+        "sample/throwing_sample.mot",
+        "sample/throwing_sample.toml",
+    ]
+    assert sum(sample.values()) < 2_000_000
     # The repository's own manifest is left as it is.
     assert tomllib.loads((REPO / "blender_manifest.toml").read_text())["wheels"] == []
 
@@ -95,8 +113,6 @@ os._exit(0)
     )
     lines = [line for line in proc.stdout.splitlines() if line.startswith("@@")]
     assert lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-    import json
-
     out = json.loads(lines[-1][2:])
     assert out["install"] == ["FINISHED"] and out["enabled"]
     installed = str(tmp_path / "ext" / "user_default" / "synergy_control")
@@ -117,3 +133,166 @@ def test_macos_zip_takes_wheels_for_macos_12():
     assert build._old_enough(Path("mujoco_core-4.0.1-cp311-cp311-macosx_11_0_arm64.whl"))
     # a cached macOS 14 wheel (what the earlier tags picked) is not reused
     assert not build._old_enough(Path("scipy-1.17.1-cp311-cp311-macosx_14_0_arm64.whl"))
+
+
+# ----------------------------------------------------------------------------- the zip alone
+
+DEV_SITE = sysconfig.get_paths()["purelib"]  # the development environment's site-packages
+# What a Blender installation brings itself: the bpy module (Blender's own
+# scripts live inside it) and what its wheel depends on, as Blender bundles them.
+BLENDER_SHIPS = ("bpy", "numpy", "requests", "certifi", "idna", "urllib3", "charset_normalizer", "zstandard")
+
+# Runs before ``import bpy``: a meta-path finder that refuses every top-level
+# package found in DEV_SITE (other than Blender's own) and looks for it on the
+# rest of sys.path instead (the extension's site-packages, once installed).
+BLOCKER = """
+import importlib.machinery, os, sys
+DEV = os.path.abspath(@DEV@) + os.sep
+OWN = os.path.join(DEV, "bpy") + os.sep
+SHIPS = set(@SHIPS@)
+REDIRECTED = []
+STARTUP = set(sys.modules)  # loaded by the interpreter's start (.pth files), before the finder
+
+def _dev(path):
+    path = os.path.abspath(path) + os.sep
+    return path.startswith(DEV) and not path.startswith(OWN)
+
+class DevBlocker:
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if "." in name or name in SHIPS:
+            return None  # submodules follow their package
+        spec = importlib.machinery.PathFinder.find_spec(name, sys.path)
+        places = [] if spec is None else [*(spec.submodule_search_locations or []), spec.origin or ""]
+        if not any(_dev(p) for p in places if p):
+            return None
+        REDIRECTED.append(name)
+        spec = importlib.machinery.PathFinder.find_spec(name, [p for p in sys.path if p and not _dev(p)])
+        if spec is None:
+            raise ModuleNotFoundError(f"No module named {name!r} outside the development environment", name=name)
+        return spec
+
+sys.meta_path.insert(0, DevBlocker)
+"""
+
+SAMPLE_RUN = """
+import json, os, sys, time
+import bpy
+out = {"errors": []}
+def run(key, op, **kw):
+    try:
+        out[key] = list(op(**kw))
+    except Exception as exc:
+        out[key] = f"{type(exc).__name__}: {exc}"
+        out["errors"].append(out[key])
+out["install"] = None
+run("install", bpy.ops.extensions.package_install_files, filepath=@ZIP@, repo="user_default",
+    enable_on_install=True)
+name = "bl_ext.user_default.synergy_control"
+out["enabled"] = name in bpy.context.preferences.addons
+if out["enabled"]:
+    run("load", bpy.ops.synergy.load_sample)
+    s = bpy.context.scene.synergy
+    s.stage_parameters = s.stage_coefficients = @FULL@
+    t0 = time.perf_counter()
+    run("solve", bpy.ops.synergy.solve)
+    out["solve_s"] = time.perf_counter() - t0
+    out["message"] = bpy.context.window_manager.synergy_job.message
+    store = sys.modules.get(name + ".operators.store")
+    meta = store.meta(bpy.context.scene, "results") if store else {}
+    out["r2"] = meta.get("summary", {}).get("r2", {})
+    out["config_path"] = s.config_path
+out["files"] = {m: getattr(sys.modules.get(m), "__file__", None) for m in ("numpy", "scipy", "mujoco")}
+out["addon_file"] = getattr(sys.modules.get(name), "__file__", None)
+out["from_dev"] = sorted({m.split(".")[0] for m, mod in list(sys.modules.items())
+                          if m not in STARTUP and _dev(getattr(mod, "__file__", None) or "/")
+                          and m.split(".")[0] not in SHIPS})
+out["redirected"] = sorted(set(REDIRECTED))
+out["site"] = os.path.join(bpy.utils.user_resource("EXTENSIONS"), ".local", "lib", "python3.11", "site-packages")
+print("@@" + json.dumps(out), flush=True)
+os._exit(0)
+"""
+
+
+def run_blocked(zip_path: Path, tmp_path: Path, full: bool, python: str = sys.executable) -> dict:
+    """Install ``zip_path`` into a fresh user repository and solve its sample, ``python``'s own packages refused."""
+    script = tmp_path / "blocked.py"
+    where = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    dev = (
+        DEV_SITE
+        if python == sys.executable
+        else subprocess.check_output([python, "-c", where], text=True).strip()
+    )
+    blocker = BLOCKER.replace("@DEV@", repr(dev)).replace("@SHIPS@", repr(BLENDER_SHIPS))
+    run = SAMPLE_RUN.replace("@ZIP@", repr(str(zip_path))).replace("@FULL@", repr(full))
+    script.write_text(blocker + run)
+    env = dict(
+        os.environ,
+        BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"),
+        BLENDER_USER_CONFIG=str(tmp_path / "cfg"),
+        PYTHONNOUSERSITE="1",
+    )
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run(
+        [python, "-I", str(script)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+        cwd=tmp_path,
+    )
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("@@")]
+    assert lines, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = json.loads(lines[-1][2:])
+    out["stderr"] = proc.stderr[-3000:]
+    return out
+
+
+def without_wheel(src: Path, dst: Path, package: str) -> Path:
+    """A copy of the zip without ``package``'s wheel (file and manifest entry)."""
+    removed = []
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename.startswith("wheels/") and Path(item.filename).name.startswith(package + "-"):
+                removed.append(item.filename)
+                continue
+            data = zin.read(item)
+            if item.filename == "blender_manifest.toml":
+                text = re.sub(rf'(?m)^\s*"\./wheels/{re.escape(package)}-[^"]*",?\n', "", data.decode())
+                tomllib.loads(text)
+                data = text.encode()
+            zout.writestr(item, data)
+    assert len(removed) == 1, removed
+    return dst
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_the_zip_alone_solves_its_sample(linux_zip, tmp_path):
+    out = run_blocked(linux_zip, tmp_path, full=True)
+    assert out["install"] == ["FINISHED"] and out["enabled"], out
+    assert out["load"] == ["FINISHED"] and out["solve"] == ["FINISHED"], (out["errors"], out["stderr"])
+    installed = str(tmp_path / "ext" / "user_default" / "synergy_control")
+    assert out["addon_file"].startswith(installed)
+    assert out["config_path"].startswith(installed + "/sample/")
+    # scipy and MuJoCo are the zip's wheels; .venv had them first on sys.path and was refused
+    for module in ("scipy", "mujoco"):
+        assert out["files"][module].startswith(out["site"] + os.sep), out["files"]
+        assert module in out["redirected"]
+    assert out["from_dev"] == []
+    assert not out["files"]["numpy"].startswith(out["site"])  # Blender's own numpy
+    assert min(out["r2"]["coefficients"].values()) > 0.9
+    # the same threshold fails on the raw synergies (literature muscle parameters)
+    assert min(v if v is not None else -1.0 for v in out["r2"]["raw"].values()) < 0.9
+    print(f"solve of the bundled sample from the installed zip: {out['solve_s']:.1f} s (shared machine)")
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_a_zip_missing_a_wheel_fails_when_blocked(linux_zip, tmp_path):
+    """Negative control: without the MuJoCo wheel the same run fails (.venv's MuJoCo is not taken)."""
+    broken = without_wheel(linux_zip, tmp_path / "no_mujoco.zip", "mujoco_core")
+    out = run_blocked(broken, tmp_path, full=False)
+    assert out.get("solve") != ["FINISHED"]
+    assert "mujoco" in json.dumps([out["errors"], out.get("message", "")]).lower()
+    assert out["files"]["mujoco"] is None and "mujoco" in out["redirected"]

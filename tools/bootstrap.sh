@@ -31,19 +31,31 @@ if [ ! -f "$stamp" ]; then
   touch "$stamp"
 fi
 
-# A second environment with the newest 4.x LTS bpy, so the keying and
-# activation-colour tests also run against Blender 4.5's animation API
-# (tests/test_blender_character.py picks it up when it exists). It holds only
-# what those tests import. SYNERGY_SKIP_BPY45=1 leaves it out.
+# Older-bpy environments, so the keying, activation-colour, retargeting and
+# registration tests also run against older animation and extension APIs:
+# .venv-bpy45 with the newest 4.x LTS (tests/test_blender_character.py and
+# others pick it up when it exists) and .venv-bpy42 with Blender 4.2.0, the
+# manifest's blender_version_min (tests/test_blender_42.py). Each holds only
+# what those tests import. SYNERGY_SKIP_BPY45=1 leaves out both (the demo
+# needs neither); SYNERGY_SKIP_BPY42=1 leaves out only the 4.2 one.
+extra_bpy() {  # extra_bpy VENV "PINS": create or update VENV with PINS (a stamp skips it when unchanged)
+  local venv=$1 pins=$2 stamp
+  stamp="$venv/.installed-$(echo "$pins" | sha1sum | cut -c1-12)"
+  if [ ! -f "$stamp" ]; then
+    [ -x "$venv/bin/python" ] || "$PY" -m venv "$venv"
+    # shellcheck disable=SC2086
+    "$venv/bin/python" -m pip install --quiet $pins
+    rm -f "$venv"/.installed-*
+    touch "$stamp"
+  fi
+}
 BPY45_VENV=${BPY45_VENV:-.venv-bpy45}
 BPY45_PINS="bpy==4.5.15 numpy==1.26.4 scipy==1.17.1"
+BPY42_VENV=${BPY42_VENV:-.venv-bpy42}
+BPY42_PINS="bpy==4.2.0 numpy==1.26.4 scipy==1.17.1"
 if [ "${SYNERGY_SKIP_BPY45:-0}" != "1" ]; then
-  stamp45="$BPY45_VENV/.installed-$(echo "$BPY45_PINS" | sha1sum | cut -c1-12)"
-  if [ ! -f "$stamp45" ]; then
-    [ -x "$BPY45_VENV/bin/python" ] || "$PY" -m venv "$BPY45_VENV"
-    # shellcheck disable=SC2086
-    "$BPY45_VENV/bin/python" -m pip install --quiet $BPY45_PINS
-    rm -f "$BPY45_VENV"/.installed-*
-    touch "$stamp45"
-  fi
+  extra_bpy "$BPY45_VENV" "$BPY45_PINS"
+fi
+if [ "${SYNERGY_SKIP_BPY42:-${SYNERGY_SKIP_BPY45:-0}}" != "1" ]; then
+  extra_bpy "$BPY42_VENV" "$BPY42_PINS"
 fi

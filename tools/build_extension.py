@@ -10,6 +10,10 @@
    manifest's ``[build] paths_exclude_pattern`` still applies) and rewrite
    the COPY's manifest: its ``wheels`` list and ``platforms``. The
    repository's ``blender_manifest.toml`` is never changed.
+   ``sample/`` of the copy gets a small cut of the generated throwing
+   sample (``samples/throwing/``, which the zip leaves out): its first
+   three throws, for the panel's *Load Sample* button (see
+   :func:`write_sample`).
 3. ``blender_ext.py build --split-platforms`` (the CLI of Blender's extension
    manager, shipped inside the bpy wheel, runnable with plain Python) makes
    ``dist/synergy_control-<version>-<platform>.zip``, and ``blender_ext.py
@@ -42,6 +46,8 @@ PLATFORM_TAGS = {
 }
 MACOS_MAX = (12, 0)  # the oldest macOS the zip supports: no cached wheel may need a newer one
 BUNDLED = ("scipy", "mujoco-core")
+SAMPLE_DIR = "sample"  # the zip's folder of the cut sample (operators/sample.py reads it)
+SAMPLE_THROWS = 3
 
 
 def blender_ext_cli() -> Path:
@@ -173,6 +179,106 @@ def _fit_permission_reasons(text: str, limit: int = 64) -> str:
     return text
 
 
+def write_sample(dest: Path, throws: int = SAMPLE_THROWS, source: Path | None = None) -> list[Path]:
+    """A cut of the generated throwing sample into ``dest``: its first ``throws`` throws.
+
+    From ``samples/throwing/`` (``source``): the raw EMG of the 6 muscles at
+    1000 Hz with the events of those throws as ``throwing_sample.c3d`` (no
+    markers: the solve reads the motion from the ``.mot``), all 33
+    coordinates as ``throwing_sample.mot``, both up to 0.4 s after the last
+    throw's ``Throw End``, a solve config ``throwing_sample.toml`` (one
+    window per throw, the first replayed, the others validated with their
+    recorded C(t)) and a README saying what it is. The same input gives the
+    same bytes. Returns the files written.
+    """
+    sys.path.insert(0, str(REPO))
+    from synergy_addon.io import read_c3d, read_mot, write_c3d
+    from synergy_addon.io.opensim import write_mot
+    from synergy_addon.recording import JointTrajectory, Recording
+
+    source = source or REPO / "samples" / "throwing"
+    c3d = read_c3d(source / "throwing.c3d")
+    starts = sorted((e for e in c3d.events if e.label == "Throw Start"), key=lambda e: e.time_s)
+    ends = sorted(e.time_s for e in c3d.events if e.label == "Throw End")
+    if len(starts) < throws or len(ends) < throws:
+        raise SystemExit(
+            f"error: {source / 'throwing.c3d'} has {len(ends)} throws; the zip's sample takes {throws}"
+        )
+    windows = [(s.time_s, min(e for e in ends if e > s.time_s), s.context) for s in starts[:throws]]
+    stop = windows[-1][1]
+    cut_s = stop + 0.4
+    events = [e for e in c3d.events if e.time_s < stop or (e.time_s == stop and e.label != "Throw Start")]
+    emg = c3d.analogs
+    n = int(round(cut_s * emg.rate_hz))
+    motion = read_mot(source / "throwing.mot")
+    k = int(round(cut_s * motion.rate_hz))
+    if emg.start_time_s != 0.0 or motion.start_time_s != 0.0 or emg.n_samples < n or motion.n_frames < k:
+        raise SystemExit(
+            f"error: {source} does not start at 0 s or is shorter than {cut_s:g} s; regenerate it"
+        )
+    dest.mkdir(parents=True, exist_ok=True)
+    write_c3d(
+        dest / "throwing_sample.c3d",
+        analogs=Recording(emg.channels, emg.rate_hz, emg.data[:, :n]),
+        events=events,
+    )
+    write_mot(
+        dest / "throwing_sample.mot", JointTrajectory(motion.names, motion.rate_hz, motion.values[:, :k])
+    )
+    (dest / "throwing_sample.toml").write_text(_sample_config(dest, windows), encoding="utf-8")
+    (dest / "README.md").write_text(
+        SAMPLE_README.format(throws=throws, names=", ".join(w[2] for w in windows), seconds=cut_s),
+        encoding="utf-8",
+    )
+    for path in dest.iterdir():
+        path.chmod(0o644)  # the atomic writers create private files; these are shipped
+    return sorted(dest.iterdir())
+
+
+SAMPLE_README = """# Generated throwing sample (GENERATED, NOT A RECORDING)
+
+The first {throws} overhead throws ({names}; {seconds:.1f} s) of the throwing
+sample that `samples/make_throwing_sample.py` of Synergy Control generates
+from a seeded reference model. No person was recorded.
+
+* `throwing_sample.c3d`: raw EMG of 6 muscles at 1000 Hz (volts) and the
+  throws' events (Throw Start, Foot Strike, Ball Release, Throw End)
+* `throwing_sample.mot`: the 33 coordinates of the full-body model at 100 Hz
+* `throwing_sample.toml`: the solve config (one window per throw; the first
+  is replayed, the others are scored with the fitted muscle parameters)
+
+In Blender: Synergy tab > Load Sample, then Solve > Run.
+"""
+
+
+def _sample_config(dest: Path, windows: list[tuple[float, float, str]]) -> str:
+    """The cut's solve config: the whole sample's (``samples/configs/throwing.toml``) on the cut files.
+
+    Its own windows (one per throw, the first replayed); the other throws are
+    scored with their recorded C(t) (one rollout each, no stage 3 per throw),
+    so the solve stays short. Paths are written beside the config.
+    """
+    from synergy_addon.config import dump_config, load_config
+
+    source = REPO / "samples" / "configs" / "throwing.toml"
+    config = load_config(source)
+    config.motion.file = dest / "throwing_sample.mot"
+    config.emg.file = dest / "throwing_sample.c3d"
+    config.trials.windows = [(a, b) for a, b, _ in windows]
+    config.trials.names = [name for _, _, name in windows]
+    config.trials.replay = 0
+    config.trials.calibrate = []
+    config.trials.validate = list(range(1, len(windows)))
+    config.trials.validate_stages = ["parameters"]
+    config.output.dir = None  # `results` beside the config (the command line's --out sets it)
+    header = (
+        f"# Solve of the GENERATED throwing sample's first {len(windows)} throws (see README.md),\n"
+        f"# made by tools/build_extension.py from the repository's {source.relative_to(REPO)}.\n"
+        "# Every key is documented in docs/config.md of Synergy Control.\n\n"
+    )
+    return header + dump_config(config, relative_to=dest)
+
+
 def build(platforms: list[str], out: Path, cache: Path) -> list[Path]:
     cli = blender_ext_cli()
     wheels: list[Path] = []
@@ -180,6 +286,7 @@ def build(platforms: list[str], out: Path, cache: Path) -> list[Path]:
         wheels += download_wheels(platform, cache)
     staging = out / "build" / "synergy_control"
     copy_sources(staging)
+    write_sample(staging / SAMPLE_DIR)
     (staging / "wheels").mkdir()
     for wheel in wheels:
         shutil.copy2(wheel, staging / "wheels" / wheel.name)

@@ -126,3 +126,69 @@ def parent_bone(segment: str, parent_segment: str | None) -> str | None:
 def to_blender(v) -> np.ndarray:
     """A model vector (or rows of vectors) in the armature's frame."""
     return np.asarray(v, dtype=float) @ MODEL_TO_BLENDER.T
+
+
+# ----------------------------------------------------------------------------- Rigify control rigs
+
+RIGIFY_PREFIXES = ("ORG-", "DEF-", "MCH-")
+# the metarig bones whose pose a Rigify rig generated from the built-in armature is keyed with, in
+# order: a bone's controls hang (through Rigify's helper bones) from the controls before it
+_RIGIFY_LEVELS: tuple[tuple[str, ...], ...] = (
+    ("spine",),
+    ("spine.001", "spine.002", "spine.003"),
+    ("shoulder.{S}", "thigh.{S}"),
+    ("upper_arm.{S}", "shin.{S}"),
+    ("forearm.{S}", "foot.{S}"),
+    ("hand.{S}", "toe.{S}"),
+)
+# the limbs' IK/FK switch (a custom property of these bones; 1.0 = FK)
+RIGIFY_FK_SWITCHES: tuple[tuple[str, str], ...] = tuple(
+    (f"{b}_parent.{S}", "IK_FK") for b in ("upper_arm", "thigh") for S in _SIDES.values()
+)
+
+
+def metarig_name(bone: str) -> str:
+    """A Rigify bone's metarig name: ``ORG-upper_arm.R`` -> ``upper_arm.R`` (other names unchanged)."""
+    for prefix in RIGIFY_PREFIXES:
+        if bone.startswith(prefix):
+            return bone[len(prefix) :]
+    return bone
+
+
+def _fk_name(bone: str) -> str:
+    """``upper_arm.R`` -> ``upper_arm_fk.R`` (Rigify's FK control of a limb bone)."""
+    base, dot, side = bone.rpartition(".")
+    return f"{base}_fk.{side}" if dot and side in _SIDES.values() else f"{bone}_fk"
+
+
+def rigify_controls(bone_names) -> list[list[tuple[str, str]]]:
+    """The controls of a Rigify rig to key, ``[[(control, metarig bone), ...], ...]`` level by level.
+
+    The rig is recognised by its ``ORG-`` bones (the metarig's bones, kept
+    by Rigify with their rest pose); each is keyed through its animator's
+    control, found from the names: the limb's FK control (``upper_arm_fk.R``),
+    else the control of the same name (``shoulder.R``, ``toe.R``), else the
+    spine's tweak (``tweak_spine.001``); the spine's root also moves ``torso``.
+    Each level's controls hang only from those of earlier levels. Empty
+    when the names are not a Rigify rig's of a metarig with these bones.
+    """
+    names = set(bone_names)
+    org = {metarig_name(n) for n in names if n.startswith("ORG-")}
+    levels: list[list[tuple[str, str]]] = []
+    if "spine" in org and "torso" in names:
+        levels.append([("torso", "spine")])
+    for level in _RIGIFY_LEVELS:
+        pairs = []
+        for pattern in level:
+            for bone in dict.fromkeys(pattern.format(S=S) for S in _SIDES.values()):
+                if bone not in org:
+                    continue
+                control = next(
+                    (c for c in (_fk_name(bone), bone, f"tweak_{bone}") if c in names and c != f"ORG-{bone}"),
+                    None,
+                )
+                if control is not None:
+                    pairs.append((control, bone))
+        if pairs:
+            levels.append(pairs)
+    return levels if len(levels) > 1 else []
