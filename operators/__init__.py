@@ -8,9 +8,9 @@ point to them).
 
 import bpy
 
-from . import apply, jobs_ops, presets, properties, recording, solve, synergies, throw
+from . import apply, jobs_ops, presets, properties, recording, sample, solve, synergies, throw
 
-_MODULES = (properties, jobs_ops, recording, presets, synergies, solve, apply, throw)
+_MODULES = (properties, jobs_ops, recording, sample, presets, synergies, solve, apply, throw)
 CLASSES: tuple = tuple(cls for module in _MODULES for cls in module.CLASSES)
 _MENUS = ((bpy.types.TOPBAR_MT_file_import, recording.menu_import),)
 

@@ -13,7 +13,6 @@ muscles turn purple, red, orange, yellow.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass
@@ -21,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .demo_report import r2_lines, write_report
 from .properties import COLORMAPS
 
 # The preview's colour map (activation 0..1 -> linear RGB): 0 is the dull grey
 # of the inactive body, so any activation stands out (inferno-like above it).
 DEMO_COLORMAP = COLORMAPS["DEMO"]
+__all__ = ["DemoOptions", "r2_lines", "run"]
 ARM_BONES = ("upper_arm.R", "forearm.R")
 LEFT_ARM_BONES = ("upper_arm.L", "forearm.L")
 FEET_BONES = ("foot.L", "foot.R", "toe.L", "toe.R")
@@ -279,36 +280,6 @@ def _render_settings(scene, height: int) -> None:
     scene.render.image_settings.color_mode = "RGB"
 
 
-def r2_lines(summary: dict) -> list[str]:
-    """The r^2 per stage and DoF beside the paper's Tables 1 and 2 (and the compared models)."""
-
-    def txt(value) -> str:
-        return "neg." if value is None else f"{value:.4f}"
-
-    n = summary.get("n_synergies", 2)
-    paper_all = summary.get("paper_r2", {})
-    compared = {int(k): v for k, v in summary.get("comparisons", {}).items() if v.get("r2")}
-    tables = {"parameters": "Table 1", "coefficients": "Table 2"}
-    head = f"{'stage':<14}{'DoF':<20}{f'N={n}':>8}{'paper':>8}"
-    for m in sorted(compared):
-        head += f"{f'N={m}':>9}{'paper':>8}"
-    lines = [head + "   (paper: Cruz Ruiz et al. 2016)"]
-    for stage, table in summary["r2"].items():
-        for dof, value in table.items():
-            paper = paper_all.get(f"{n}-synergy", {}).get(stage)
-            row = f"{stage:<14}{dof:<20}{'nan' if value is None else txt(value):>8}"
-            row += f"{txt(paper.get(dof)) if paper else '-':>8}"
-            for m in sorted(compared):
-                other = compared[m]["r2"].get(stage, {})
-                ref = paper_all.get(f"{m}-synergy", {}).get(stage)
-                row += f"{txt(other[dof]) if dof in other else '-':>9}"
-                row += f"{txt(ref.get(dof)) if ref else '-':>8}"
-            if stage in tables:
-                row += f"   {tables[stage]}"
-            lines.append(row)
-    return lines
-
-
 # ----------------------------------------------------------------------------- main
 
 
@@ -373,38 +344,37 @@ def render_previews(scene, arm, shots: list[dict], cams: dict, out: Path) -> Non
     scene.camera = cams["side"]
 
 
-def run(opts: DemoOptions) -> int:
-    """The whole demo (the extension registered, a fresh scene); returns the exit status."""
+def _solve(scene, config_path: Path, results_dir: Path, timings: dict) -> dict | None:
+    """One solve: the operator stores it in the scene and writes the report from the same result.
+
+    Returns the stored summary, or None when the solve failed (its message printed).
+    """
     import bpy
 
     from . import store
 
-    out = opts.out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    wall = time.perf_counter()
-    config_path, changes = demo_config(DemoOptions(**{**opts.__dict__, "out": out}))
-    from ..synergy_addon.config import load_config
-
-    config = load_config(config_path)
-    scene = bpy.context.scene
-    s = scene.synergy
-    s.config_path = str(config_path)
+    scene.synergy.config_path = str(config_path)
     scene.render.fps = 50  # the 100 Hz recording lands on every other sample
-    timings: dict[str, float] = {}
-    results_dir = out / "results"
     t = time.perf_counter()
-    # One solve: the operator stores it in the scene and writes the report from the same result.
     if not _ran(bpy.ops.synergy.solve, report_dir=str(results_dir)):
-        return 1
+        return None
     timings["solve and report"] = time.perf_counter() - t
     summary = store.meta(scene, "results")["summary"]
     solver_s = float(summary.get("timings_s", {}).get("total", 0.0))
     timings["  of which report"] = max(timings["solve and report"] - solver_s, 0.0)
+    return summary
+
+
+def _character(scene, config, summary: dict, timings: dict) -> bool:
+    """Build the character, key the result onto it and colour it for the previews; False on failure."""
+    import bpy
+
+    s = scene.synergy
     s.height_m, s.mass_kg = float(config.subject.height_m), float(config.subject.mass_kg)
     t = time.perf_counter()
     for op in (bpy.ops.synergy.build_character, bpy.ops.synergy.apply_result):
         if not _ran(op):
-            return 1
+            return False
     arm, body = s.armature, s.body_mesh
     if body is not None:
         _demo_colours(body)
@@ -419,9 +389,20 @@ def run(opts: DemoOptions) -> int:
         for obj in muscle_objects().values():
             _demo_colours(obj)
     timings["character and keying"] = time.perf_counter() - t
-    t = time.perf_counter()
+    return True
+
+
+def _stage_and_save(scene, config, summary: dict, opts: DemoOptions, out: Path, timings: dict):
+    """Preview frames, render settings, floor and cameras; save the .blend and the scene's config.
+
+    Returns ``(shots, cams)``, or None when the config export failed.
+    """
+    import bpy
+
     from .timeline import recording_events
 
+    t = time.perf_counter()
+    arm, body = scene.synergy.armature, scene.synergy.body_mesh
     t0 = float(summary["trials"]["replay_window_s"][0])
     shots = [
         {"name": name, "time_s": round(ts, 4), "frame": scene_frame(scene, ts, t0)}
@@ -432,15 +413,19 @@ def run(opts: DemoOptions) -> int:
     aspect = scene.render.resolution_x / scene.render.resolution_y
     cams = cameras(scene, _body_points(scene, arm, body, [p["frame"] for p in shots]), aspect)
     scene.frame_set(scene.frame_start)
-    blend = out / "throwing.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend), relative_remap=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "throwing.blend"), relative_remap=True)
     if not _ran(bpy.ops.synergy.export_config, filepath=str(out / "scene.toml")):
-        return 1
+        return None
     timings["save"] = time.perf_counter() - t
-    t = time.perf_counter()
-    render_previews(scene, arm, shots, cams, out)
+    return shots, cams
+
+
+def _render(scene, shots: list[dict], cams: dict, opts: DemoOptions, out: Path, timings: dict):
+    """The previews, the strip and the animation; returns ``(strip, animation)`` (None where not written)."""
     from .preview import write_animation, write_strip
 
+    t = time.perf_counter()
+    render_previews(scene, scene.synergy.armature, shots, cams, out)
     strip = out / "preview_strip.png"
     try:
         write_strip(shots, strip, "replayed throw, after C(t) optimisation")
@@ -458,54 +443,30 @@ def run(opts: DemoOptions) -> int:
         except ImportError:
             print("note: no preview.gif (Pillow is not installed in this Python)")
             animation = None
+    return strip, animation
+
+
+def run(opts: DemoOptions) -> int:
+    """The whole demo (the extension registered, a fresh scene); returns the exit status."""
+    import bpy
+
+    from ..synergy_addon.config import load_config
+
+    out = opts.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    wall = time.perf_counter()
+    config_path, changes = demo_config(DemoOptions(**{**opts.__dict__, "out": out}))
+    config = load_config(config_path)
+    scene = bpy.context.scene
+    timings: dict[str, float] = {}
+    summary = _solve(scene, config_path, out / "results", timings)
+    if summary is None or not _character(scene, config, summary, timings):
+        return 1
+    staged = _stage_and_save(scene, config, summary, opts, out, timings)
+    if staged is None:
+        return 1
+    shots, cams = staged
+    strip, animation = _render(scene, shots, cams, opts, out, timings)
     timings["total"] = time.perf_counter() - wall
-    _report(out, scene, summary, shots, strip, animation, config_path, opts.config, changes, timings)
+    write_report(out, scene, summary, shots, strip, animation, config_path, opts.config, changes, timings)
     return 0
-
-
-def _report(out, scene, summary, shots, strip, animation, config_path, source, changes, timings) -> None:
-    """demo.json and the printed summary: r^2 beside the paper's, timings, every path."""
-    results_dir = out / "results"
-    blend = out / "throwing.blend"
-    report = json.loads((results_dir / "results.json").read_text())
-    figures = sorted(str(results_dir / f) for f in report.get("figures", []))
-    manifest = {
-        "blend": str(blend),
-        "results": str(results_dir / "results.json"),
-        "figures": figures,
-        "previews": shots,
-        "strip": str(strip) if strip else None,
-        "animation": str(animation) if animation else None,
-        "config": str(config_path),
-        "scene_config": str(out / "scene.toml"),
-        "frames": [scene.frame_start, scene.frame_end],
-        "fps": scene.render.fps,
-        "r2": summary["r2"],
-        "timings_s": {"solver": summary.get("timings_s", {}), "demo": timings},
-    }
-    (out / "demo.json").write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-    print("\nr^2 of the replayed throw against the recording:")
-    for line in r2_lines(summary):
-        print("  " + line)
-    print("\ntimings (s):")
-    for name, secs in summary.get("timings_s", {}).items():
-        print(f"  solver {name:<20}{secs:8.1f}")
-    for name, secs in timings.items():
-        print(f"  demo   {name:<20}{secs:8.1f}")
-    print("\noutputs:")
-    print(f"  scene:    {blend}  (frames {scene.frame_start}-{scene.frame_end} at {scene.render.fps} fps)")
-    print(f"  results:  {results_dir / 'results.json'}  (CSVs, model.xml, config.toml beside it)")
-    for f in figures:
-        print(f"  figure:   {f}")
-    for shot in shots:
-        print(
-            f"  preview:  {shot['file_front']}  {Path(shot['file_side']).name}  ({shot['name']}, t = {shot['time_s']:.2f} s)"
-        )
-    if strip:
-        print(f"  strip:    {strip}  (frames and colour legend)")
-    if animation:
-        print(f"  animation: {animation}  (the replayed throw, real time)")
-    print(f"  config:   {config_path}  (scene's own: {out / 'scene.toml'})")
-    if changes:
-        print(f"            = {source} with {', '.join(changes)}")
-    print(f"  manifest: {out / 'demo.json'}")

@@ -308,6 +308,14 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
         poll=_mesh_poll,
         description="The mesh showing the activations",
     )
+    rigify_rig: PointerProperty(
+        name="Rigify rig",
+        type=bpy.types.Object,
+        poll=_armature_poll,
+        description="A control rig Rigify generated from the built-in armature: Apply to Armature keys "
+        "the built-in armature and bakes every stage onto this rig's FK and spine controls, one NLA "
+        "track each (empty: key the armature only)",
+    )
     height_m: FloatProperty(
         name="Height",
         default=SUBJECT.height_m,
@@ -435,10 +443,13 @@ def relative_paths(filepath=None, *_args) -> None:
     if not target:
         return
     start = os.path.dirname(os.path.abspath(target))
+    from .recording import relative_recording_source
+
     for scene in bpy.data.scenes:
         settings = getattr(scene, "synergy", None)
         if settings is None:
             continue
+        relative_recording_source(scene, start)  # the stored recording's source file too
         for name in PATH_PROPERTIES:
             value = getattr(settings, name)
             if not value or value.startswith("//"):

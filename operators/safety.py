@@ -57,6 +57,21 @@ def idle(cls) -> bool:
     return require(cls, not job_running(), "a solver job is running; wait for it or press Cancel")
 
 
+class IdleOperator:
+    """Mixin for an operator that changes the scene and only waits for a running job.
+
+    ``class Foo(IdleOperator, bpy.types.Operator)``: registered with undo, and
+    greyed out (with the reason) while a solver job runs. An operator with more
+    conditions writes its own ``poll`` and starts it with ``idle(cls) and ...``.
+    """
+
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return idle(cls)
+
+
 def set_message(context, text: str) -> None:
     state = getattr(context.window_manager, "synergy_job", None)
     if state is not None:

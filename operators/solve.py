@@ -4,6 +4,7 @@ result to the armature, export."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
 import json
@@ -100,7 +101,7 @@ def config_from_scene(scene):
 
 def _check_arm_mapped(settings, motion_file: Path) -> None:
     """Refuse, before solving, a motion whose muscle-driven DoF have no bone (a BVH without arms)."""
-    from .recording import ARM_DOFS
+    from .recording_motion import ARM_DOFS
 
     if motion_file.suffix.lower() not in (".bvh", ".fbx"):
         return
@@ -210,6 +211,33 @@ def scene_payload(result, overrides: dict | None = None) -> dict:
     }
 
 
+# Compiled modules the solve needs: wheels inside the extension's zip, one zip per platform.
+BUNDLED = {"mujoco": "MuJoCo", "scipy": "SciPy"}
+
+
+def missing_bundled(exc: ImportError) -> SynergyError | None:
+    """The sentence for a bundled module that cannot be imported (a zip for another platform), else None."""
+    name = BUNDLED.get((exc.name or "").split(".")[0])
+    if name is None:
+        return None
+    return SynergyError(
+        f"{name} is not installed with the extension; reinstall the zip for your platform "
+        "(Edit > Preferences > Get Extensions)"
+    )
+
+
+@contextlib.contextmanager
+def bundled_imports():
+    """Turn an ImportError of a bundled module (:data:`BUNDLED`) into its sentence."""
+    try:
+        yield
+    except ImportError as exc:
+        error = missing_bundled(exc)
+        if error is None:
+            raise
+        raise error from exc
+
+
 def _check_report_dir(folder: Path) -> None:
     """Refuse, before solving, a report folder that holds anything but an earlier report."""
     if folder.exists() and not folder.is_dir():
@@ -233,8 +261,9 @@ def solve(config, progress, cancel, overrides: dict | None = None, report_dir=No
     """
     if report_dir:
         _check_report_dir(Path(report_dir))
-    result = run_solve(config, progress, cancel, overrides)
-    payload = scene_payload(result, overrides)
+    with bundled_imports():
+        result = run_solve(config, progress, cancel, overrides)
+        payload = scene_payload(result, overrides)
     if report_dir:
         from ..synergy_addon.report import write_results
 
@@ -339,8 +368,9 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
     )
 
     def prepare(self, context):
-        config = config_from_scene(context.scene)
-        overrides = muscle_overrides(context.scene, list(config.emg.muscles))
+        with bundled_imports():
+            config = config_from_scene(context.scene)
+            overrides = muscle_overrides(context.scene, list(config.emg.muscles))
         report = bpy.path.abspath(self.report_dir) if self.report_dir else None
         return lambda progress, cancel: solve(config, progress, cancel, overrides, report)
 

@@ -172,7 +172,9 @@ class SYNERGY_OT_extract(JobOperator, bpy.types.Operator):
             idle(cls)
             and require(cls, store.has(scene, "recording"), "no EMG recording; import one first (Import EMG)")
             and require(
-                cls, any(c.use for c in scene.synergy.channels), "no EMG channel is ticked in the Recording panel"
+                cls,
+                any(c.use for c in scene.synergy.channels),
+                "no EMG channel is ticked in the Recording panel",
             )
         )
 

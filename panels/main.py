@@ -122,6 +122,8 @@ class SYNERGY_PT_main(_Base, bpy.types.Panel):
             _job_bar(layout, job)
         else:
             layout.label(text="Recording > Synergies > Character > Solve > Results")
+        # the generated throwing sample bundled with the extension: something to solve at once
+        op(layout, "synergy.load_sample", text="Load Sample", icon="PACKAGE")
         if job is not None and job.message:
             box = layout.box()
             for k, line in enumerate(_wrap(job.message, 48)):
@@ -230,6 +232,12 @@ class SYNERGY_PT_synergies(_Base, bpy.types.Panel):
             box.label(text="Curves: Graph Editor, Empty 'Synergies' (c1..cN, a:muscle)", icon="GRAPH")
 
 
+def _is_rigify(obj) -> bool:
+    from ..operators.retarget import is_rigify
+
+    return is_rigify(obj)
+
+
 class SYNERGY_PT_character(_Base, bpy.types.Panel):
     bl_label = "Character"
     bl_idname = "SYNERGY_PT_character"
@@ -239,6 +247,9 @@ class SYNERGY_PT_character(_Base, bpy.types.Panel):
         layout = self.layout
         s = context.scene.synergy
         layout.prop(s, "armature")
+        layout.prop(s, "rigify_rig", icon="OUTLINER_OB_ARMATURE")
+        if s.rigify_rig is not None and not _is_rigify(s.rigify_rig):
+            layout.label(text="Not a Rigify rig of the built-in armature", icon="ERROR")
         layout.prop(s, "body_mesh")
         row = layout.row(align=True)
         row.prop(s, "height_m")
@@ -326,6 +337,8 @@ class SYNERGY_PT_results(_Base, bpy.types.Panel):
         row.prop(s, "result_stage", text="Stage")
         row.prop(s, "bake_rate", text="")
         op(layout, "synergy.apply_result", text="Apply to Armature", icon="ARMATURE_DATA")
+        if s.rigify_rig is not None:
+            layout.label(text=f"and baked onto '{s.rigify_rig.name}'", icon="OUTLINER_OB_ARMATURE")
         row = layout.row(align=True)
         row.prop(s, "show_activation")
         row.prop(s, "colormap", text="")

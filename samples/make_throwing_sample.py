@@ -34,20 +34,20 @@ forces in newtons, times in seconds.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-MUSCLES = (
-    "deltoid_anterior",
-    "deltoid_posterior",
-    "biceps",
-    "triceps_long",
-    "wrist_flexors",
-    "wrist_extensors",
-)
-DOFS = ("shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r")
+if str(Path(__file__).resolve().parents[1]) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+# the arm of the reference character (the same six muscles and three DoF) and its protocol's slots:
+# LEAD_IN_S of quiet standing before the first throw and after the last, SLOT_S (wind-up, stride,
+# release, follow-through, recovery) a throw
+from synergy_addon.testing.reference.physics import DOFS, MUSCLES  # noqa: E402
+from synergy_addon.testing.reference.throws import LEAD_IN_S, SLOT_S, ThrowSlot, duration_s  # noqa: E402
 
 # name, DoF, F_o (N), l_o (m), l_t (m), r (m, + flexes), l_mr / l_o, qr (deg)
 REFERENCE_MUSCLES = (
@@ -112,8 +112,6 @@ DISTANCES_M = (2.0, 4.0, 7.0)
 THROWS_PER_DISTANCE = 6
 EMG_RATE_HZ = 1000.0
 MOCAP_RATE_HZ = 100.0
-LEAD_IN_S = 0.4  # quiet standing before the first throw and after the last
-SLOT_S = 1.6  # one throw: wind-up, stride, release, follow-through, recovery
 GAIN_BY_DISTANCE = {2.0: 0.62, 4.0: 0.80, 7.0: 1.0}
 GAIN_SPREAD = 0.07  # relative standard deviation of a throw's amplitude
 TIMING_SPREAD_S = 0.020  # standard deviation of a throw's overall timing
@@ -132,19 +130,10 @@ REST_POSE = np.deg2rad([10.0, 20.0, 0.0])  # shoulder, elbow, wrist at quiet sta
 
 
 @dataclass(frozen=True)
-class Throw:
-    """One throw of the protocol (times in seconds from the start of the recording)."""
+class Throw(ThrowSlot):
+    """One throw of the protocol; ``burst_shifts_s``: each coefficient burst's extra shift (s)."""
 
-    index: int
-    distance_m: float
-    gain: float
-    shift_s: float
     burst_shifts_s: tuple[float, ...]
-    start_s: float
-
-    @property
-    def stop_s(self) -> float:
-        return self.start_s + SLOT_S
 
 
 def protocol(seed: int = SEED) -> list[Throw]:
@@ -157,12 +146,8 @@ def protocol(seed: int = SEED) -> list[Throw]:
         gain = GAIN_BY_DISTANCE[distance] * float(np.exp(GAIN_SPREAD * rng.standard_normal()))
         shift = float(TIMING_SPREAD_S * rng.standard_normal())
         bursts = tuple(float(b) for b in BURST_SPREAD_S * rng.standard_normal(n_bursts))
-        throws.append(Throw(k, distance, gain, shift, bursts, LEAD_IN_S + k * SLOT_S))
+        throws.append(Throw(k, distance, gain, shift, LEAD_IN_S + k * SLOT_S, burst_shifts_s=bursts))
     return throws
-
-
-def duration_s(throws: list[Throw]) -> float:
-    return throws[-1].stop_s + LEAD_IN_S
 
 
 def coefficients(throws: list[Throw], rate_hz: float) -> np.ndarray:
@@ -210,18 +195,74 @@ def _keys(t: np.ndarray, keys: list[tuple[float, float]]) -> np.ndarray:
     return out
 
 
+# The designed DoF's keys in each throw's slot: (DoF, unit, ((time s, value, scaled), ...)), in the
+# order they are summed. Values in degrees ("deg") or metres ("m"); a scaled value grows with the
+# throw's gain (farther throws: bigger stride and rotation).
+K = True
+DESIGN_KEYS = (
+    ("pelvis_tx", "m", ((0.15, 0, 0), (0.45, -0.08, K), (0.62, 0.30, K), (0.95, 0.42, K), (1.55, 0, 0))),
+    ("pelvis_ty", "m", ((0.2, 0, 0), (0.45, -0.03, 0), (0.62, -0.07, K), (0.95, -0.05, 0), (1.5, 0, 0))),
+    (
+        "pelvis_rotation",
+        "deg",
+        ((0.1, 0, 0), (0.45, -35, K), (0.62, -20, K), (0.85, 25, K), (1.0, 30, K), (1.55, 0, 0)),
+    ),
+    ("pelvis_tilt", "deg", ((0.2, 0, 0), (0.5, -4, 0), (0.8, 6, K), (1.0, 10, K), (1.5, 0, 0))),
+    (
+        "lumbar_rotation",
+        "deg",
+        ((0.1, 0, 0), (0.5, -30, K), (0.68, -15, K), (0.85, 25, K), (1.05, 20, K), (1.55, 0, 0)),
+    ),
+    ("lumbar_extension", "deg", ((0.15, 0, 0), (0.55, 18, K), (0.75, 5, 0), (0.95, -25, K), (1.5, 0, 0))),
+    ("lumbar_bending", "deg", ((0.2, 0, 0), (0.55, 8, 0), (0.8, -15, K), (1.0, -8, 0), (1.5, 0, 0))),
+    # Stride: the left leg lifts and lands forward; the right leg pushes off.
+    ("hip_flexion_l", "deg", ((0.15, 0, 0), (0.42, 45, K), (0.60, 30, K), (0.95, 25, K), (1.55, 0, 0))),
+    ("knee_angle_l", "deg", ((0.15, 0, 0), (0.42, 60, K), (0.60, 15, 0), (0.95, 30, K), (1.55, 0, 0))),
+    ("ankle_angle_l", "deg", ((0.2, 0, 0), (0.42, -15, 0), (0.60, 5, 0), (0.95, 10, 0), (1.5, 0, 0))),
+    ("hip_flexion_r", "deg", ((0.2, 0, 0), (0.5, 10, 0), (0.78, -15, K), (1.0, -5, 0), (1.55, 0, 0))),
+    ("knee_angle_r", "deg", ((0.2, 0, 0), (0.5, 25, 0), (0.78, 30, K), (1.0, 40, K), (1.55, 0, 0))),
+    ("ankle_angle_r", "deg", ((0.2, 0, 0), (0.6, 10, 0), (0.8, -25, K), (1.0, -10, 0), (1.5, 0, 0))),
+    ("hip_rotation_r", "deg", ((0.2, 0, 0), (0.45, -15, 0), (0.85, 20, 0), (1.5, 0, 0))),
+    # Throwing arm: abducted and externally rotated while cocking, pronated after release.
+    (
+        "shoulder_adduction_r",
+        "deg",
+        ((0.1, 0, 0), (0.45, -65, K), (0.85, -75, K), (1.05, -40, 0), (1.55, 0, 0)),
+    ),
+    (
+        "shoulder_rotation_r",
+        "deg",
+        ((0.1, 0, 0), (0.5, -50, K), (0.68, -65, K), (0.95, 10, 0), (1.15, 15, 0), (1.55, 0, 0)),
+    ),
+    ("pro_sup_r", "deg", ((0.1, 0, 0), (0.5, 20, 0), (0.8, 40, 0), (1.0, 90, K), (1.55, 0, 0))),
+    ("wrist_deviation_r", "deg", ((0.2, 0, 0), (0.5, 10, 0), (0.85, -10, 0), (1.4, 0, 0))),
+    # Glove arm: points at the target while cocking, then pulls down and in.
+    ("shoulder_flexion_l", "deg", ((0.1, 0, 0), (0.5, 80, K), (0.75, 60, 0), (0.95, 20, 0), (1.5, 0, 0))),
+    ("shoulder_adduction_l", "deg", ((0.1, 0, 0), (0.5, -30, 0), (0.75, -10, 0), (0.95, 10, 0), (1.5, 0, 0))),
+    ("elbow_flexion_l", "deg", ((0.1, 0, 0), (0.5, 30, 0), (0.8, 80, 0), (1.0, 90, 0), (1.55, 0, 0))),
+)
+# Quiet standing posture shared by every frame (degrees): relaxed elbows.
+STANDING_DEG = (("elbow_flexion_l", 15.0), ("pro_sup_l", 10.0))
+
+
+def _slot_keys(keys, unit: str, k: float) -> list[tuple[float, float]]:
+    """(time, value in SI) keys of one DoF in a slot whose gain factor is ``k``."""
+    si = np.deg2rad if unit == "deg" else (lambda v: v)
+    return [(t, si(v) * k if scaled else si(v)) for t, v, scaled in keys]
+
+
 def designed_dofs(throws: list[Throw], rate_hz: float) -> dict[str, np.ndarray]:
     """The kinematically designed DoF of the whole body (radians, metres), by DoF name.
 
-    In each slot: wind-up with the trunk turned away from the target (0.1 to
-    0.45 s), stride with the left leg landing at 0.60 s, trunk rotation
-    towards the target through the release (about 0.78 s), follow-through
-    with the trunk flexed, and recovery to quiet standing by the slot's end.
-    Angles follow the skeleton's conventions (docs/skeleton.md).
+    In each slot (:data:`DESIGN_KEYS`): wind-up with the trunk turned away
+    from the target (0.1 to 0.45 s), stride with the left leg landing at
+    0.60 s, trunk rotation towards the target through the release (about
+    0.78 s), follow-through with the trunk flexed, and recovery to quiet
+    standing by the slot's end. Angles follow the skeleton's conventions
+    (docs/skeleton.md).
     """
     n = int(round(duration_s(throws) * rate_hz))
     t = np.arange(n) / rate_hz
-    d = np.deg2rad
     out: dict[str, np.ndarray] = {}
 
     def add(name: str, value: np.ndarray) -> None:
@@ -229,89 +270,11 @@ def designed_dofs(throws: list[Throw], rate_hz: float) -> dict[str, np.ndarray]:
 
     for th in throws:
         s = (t - th.start_s - th.shift_s) * 1.0  # time in the slot
-        g = th.gain  # farther throws: bigger stride and rotation
-        k = 0.6 + 0.4 * g
-        add(
-            "pelvis_tx",
-            _keys(s, [(0.15, 0), (0.45, -0.08 * k), (0.62, 0.30 * k), (0.95, 0.42 * k), (1.55, 0)]),
-        )
-        add("pelvis_ty", _keys(s, [(0.2, 0), (0.45, -0.03), (0.62, -0.07 * k), (0.95, -0.05), (1.5, 0)]))
-        add(
-            "pelvis_rotation",
-            _keys(
-                s,
-                [
-                    (0.1, 0),
-                    (0.45, d(-35) * k),
-                    (0.62, d(-20) * k),
-                    (0.85, d(25) * k),
-                    (1.0, d(30) * k),
-                    (1.55, 0),
-                ],
-            ),
-        )
-        add("pelvis_tilt", _keys(s, [(0.2, 0), (0.5, d(-4)), (0.8, d(6) * k), (1.0, d(10) * k), (1.5, 0)]))
-        add(
-            "lumbar_rotation",
-            _keys(
-                s,
-                [
-                    (0.1, 0),
-                    (0.5, d(-30) * k),
-                    (0.68, d(-15) * k),
-                    (0.85, d(25) * k),
-                    (1.05, d(20) * k),
-                    (1.55, 0),
-                ],
-            ),
-        )
-        add(
-            "lumbar_extension",
-            _keys(s, [(0.15, 0), (0.55, d(18) * k), (0.75, d(5)), (0.95, d(-25) * k), (1.5, 0)]),
-        )
-        add("lumbar_bending", _keys(s, [(0.2, 0), (0.55, d(8)), (0.8, d(-15) * k), (1.0, d(-8)), (1.5, 0)]))
-        # Stride: the left leg lifts and lands forward; the right leg pushes off.
-        add(
-            "hip_flexion_l",
-            _keys(s, [(0.15, 0), (0.42, d(45) * k), (0.60, d(30) * k), (0.95, d(25) * k), (1.55, 0)]),
-        )
-        add(
-            "knee_angle_l",
-            _keys(s, [(0.15, 0), (0.42, d(60) * k), (0.60, d(15)), (0.95, d(30) * k), (1.55, 0)]),
-        )
-        add("ankle_angle_l", _keys(s, [(0.2, 0), (0.42, d(-15)), (0.60, d(5)), (0.95, d(10)), (1.5, 0)]))
-        add("hip_flexion_r", _keys(s, [(0.2, 0), (0.5, d(10)), (0.78, d(-15) * k), (1.0, d(-5)), (1.55, 0)]))
-        add(
-            "knee_angle_r", _keys(s, [(0.2, 0), (0.5, d(25)), (0.78, d(30) * k), (1.0, d(40) * k), (1.55, 0)])
-        )
-        add("ankle_angle_r", _keys(s, [(0.2, 0), (0.6, d(10)), (0.8, d(-25) * k), (1.0, d(-10)), (1.5, 0)]))
-        add("hip_rotation_r", _keys(s, [(0.2, 0), (0.45, d(-15)), (0.85, d(20)), (1.5, 0)]))
-        # Throwing arm: abducted and externally rotated while cocking, pronated after release.
-        add(
-            "shoulder_adduction_r",
-            _keys(s, [(0.1, 0), (0.45, d(-65) * k), (0.85, d(-75) * k), (1.05, d(-40)), (1.55, 0)]),
-        )
-        add(
-            "shoulder_rotation_r",
-            _keys(
-                s, [(0.1, 0), (0.5, d(-50) * k), (0.68, d(-65) * k), (0.95, d(10)), (1.15, d(15)), (1.55, 0)]
-            ),
-        )
-        add("pro_sup_r", _keys(s, [(0.1, d(0)), (0.5, d(20)), (0.8, d(40)), (1.0, d(90) * k), (1.55, 0)]))
-        add("wrist_deviation_r", _keys(s, [(0.2, 0), (0.5, d(10)), (0.85, d(-10)), (1.4, 0)]))
-        # Glove arm: points at the target while cocking, then pulls down and in.
-        add(
-            "shoulder_flexion_l",
-            _keys(s, [(0.1, 0), (0.5, d(80) * k), (0.75, d(60)), (0.95, d(20)), (1.5, 0)]),
-        )
-        add(
-            "shoulder_adduction_l",
-            _keys(s, [(0.1, 0), (0.5, d(-30)), (0.75, d(-10)), (0.95, d(10)), (1.5, 0)]),
-        )
-        add("elbow_flexion_l", _keys(s, [(0.1, d(0)), (0.5, d(30)), (0.8, d(80)), (1.0, d(90)), (1.55, 0)]))
-    # Quiet standing posture shared by every frame: relaxed elbows.
-    add("elbow_flexion_l", np.full(n, d(15)))
-    add("pro_sup_l", np.full(n, d(10)))
+        k = 0.6 + 0.4 * th.gain
+        for name, unit, keys in DESIGN_KEYS:
+            add(name, _keys(s, _slot_keys(keys, unit, k)))
+    for name, deg in STANDING_DEG:
+        add(name, np.full(n, np.deg2rad(deg)))
     return out
 
 
@@ -684,7 +647,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     sys.exit(main())

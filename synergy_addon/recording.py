@@ -17,6 +17,19 @@ import numpy as np
 from .errors import InputError, unknown_name_message
 
 
+def _row_of(names: list[str], name: str, what: str, source: str) -> int:
+    """Position of ``name`` in ``names``; an :class:`InputError` names the nearest ``what``."""
+    try:
+        return names.index(name)
+    except ValueError:
+        raise InputError(unknown_name_message(what, name, names), path=source or None) from None
+
+
+def _times(start_time_s: float, n: int, rate_hz: float) -> np.ndarray:
+    """Time in seconds of each of ``n`` samples at ``rate_hz`` from ``start_time_s``."""
+    return start_time_s + np.arange(n) / rate_hz
+
+
 @dataclass(frozen=True)
 class Event:
     """A labelled instant of a recording (C3D events, foot strikes, releases)."""
@@ -77,16 +90,11 @@ class Recording:
     @property
     def time_s(self) -> np.ndarray:
         """Time of every sample in seconds."""
-        return self.start_time_s + np.arange(self.n_samples) / self.rate_hz
+        return _times(self.start_time_s, self.n_samples, self.rate_hz)
 
     def index(self, name: str) -> int:
         """Row of channel ``name``; an :class:`InputError` names the nearest one."""
-        try:
-            return self.channels.index(name)
-        except ValueError:
-            raise InputError(
-                unknown_name_message("channel", name, self.channels), path=self.source or None
-            ) from None
+        return _row_of(self.channels, name, "channel", self.source)
 
     def channel(self, name: str) -> np.ndarray:
         return self.data[self.index(name)]
@@ -140,15 +148,10 @@ class MarkerRecording:
 
     @property
     def time_s(self) -> np.ndarray:
-        return self.start_time_s + np.arange(self.n_frames) / self.rate_hz
+        return _times(self.start_time_s, self.n_frames, self.rate_hz)
 
     def index(self, label: str) -> int:
-        try:
-            return self.labels.index(label)
-        except ValueError:
-            raise InputError(
-                unknown_name_message("marker", label, self.labels), path=self.source or None
-            ) from None
+        return _row_of(self.labels, label, "marker", self.source)
 
     def marker(self, label: str) -> np.ndarray:
         """Trajectory of one marker, shape ``(n_frames, 3)``, metres."""
@@ -191,15 +194,10 @@ class JointTrajectory:
 
     @property
     def time_s(self) -> np.ndarray:
-        return self.start_time_s + np.arange(self.n_frames) / self.rate_hz
+        return _times(self.start_time_s, self.n_frames, self.rate_hz)
 
     def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise InputError(
-                unknown_name_message("coordinate", name, self.names), path=self.source or None
-            ) from None
+        return _row_of(self.names, name, "coordinate", self.source)
 
     def coordinate(self, name: str) -> np.ndarray:
         return self.values[self.index(name)]

@@ -31,6 +31,7 @@ COVERED = {
     "bone_map_save": "test_blender_import",
     "bone_map_load": "test_blender_import",
     "throw_resimulate": "test_blender_throw",
+    "load_sample": "test_blender_sample",
 }
 
 
@@ -107,3 +108,36 @@ def test_windows_and_motion_import(tmp_path):
     frames = [k[0] for k in result["marker_key"]]
     assert np.allclose(frames, 1 + (markers.time_s[i] - markers.start_time_s) * 25.0, atol=1e-4)
     assert np.allclose([k[1] for k in result["marker_key"]], xyz[i], atol=1e-6)
+
+
+@pytest.mark.blender
+def test_idle_operators_wait_for_a_running_job(tmp_path):
+    """IdleOperator: registered with undo, greyed out with the reason while a job runs."""
+    result = run_blender(
+        """
+        from synergy_control.operators import jobs, safety
+        idle_ops = ["import_emg", "window_add", "import_motion", "import_markers"]
+        ops = {name: getattr(bpy.types, "SYNERGY_OT_" + name) for name in idle_ops}
+        RESULT["mixin"] = [issubclass(c, safety.IdleOperator) for c in ops.values()]
+        RESULT["options"] = [sorted(c.bl_options) for c in ops.values()]
+        RESULT["free"] = [getattr(bpy.ops.synergy, n).poll() for n in idle_ops]
+
+        class Busy:
+            done = False
+
+        jobs._active = Busy()
+        RESULT["busy"] = [getattr(bpy.ops.synergy, n).poll() for n in idle_ops]
+        try:
+            bpy.ops.synergy.window_add()
+        except RuntimeError as exc:
+            RESULT["refusal"] = str(exc)
+        jobs._active = None
+        """,
+        tmp_path,
+    )
+    assert all(result["mixin"])
+    assert result["options"] == [["REGISTER", "UNDO"]] * 4
+    assert result["free"] == [True] * 4
+    # negative control: the same poll with a job running refuses, with the reason
+    assert result["busy"] == [False] * 4
+    assert "a solver job is running" in result["refusal"]

@@ -30,7 +30,9 @@ wm = bpy.context.window_manager
 
 # -- poll() with a reason on every operator
 ops = [c for c in addon.operators.CLASSES if issubclass(c, bpy.types.Operator)]
-RESULT["no_poll"] = [c.__name__ for c in ops if "poll" not in c.__dict__]
+# a poll of its own or one inherited from a mixin (operators.safety.IdleOperator), not Operator's
+RESULT["no_poll"] = [c.__name__ for c in ops
+                     if not any("poll" in k.__dict__ for k in c.__mro__ if k is not bpy.types.Operator)]
 greyed = {}
 for name in ("extract", "apply_result", "show_activation", "export_results", "export_config", "solve",
              "cancel_job", "window_remove", "windows_from_events"):

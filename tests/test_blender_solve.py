@@ -32,16 +32,24 @@ def quick_config(tmp_path):
     return path
 
 
-@pytest.mark.blender
-@pytest.mark.slow
-def test_solve_apply_export_reload_and_cli(tmp_path):
-    if not THROWING.exists():
-        pytest.skip("samples/configs/throwing.toml is not there yet")
-    cfg = quick_config(tmp_path)
-    out = tmp_path / "export"
-    blend = tmp_path / "solved.blend"
-    result = run_blender(
-        f"""
+def _assert_cli_gives(cfg, folder, r2) -> None:
+    """``python -m synergy_addon solve cfg`` writes the r^2 ``r2`` (to 1e-12) into ``folder``."""
+    subprocess.run(
+        [sys.executable, "-m", "synergy_addon", "solve", str(cfg), "--out", str(folder), "--no-plots"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    cli = json.loads((folder / "results.json").read_text())
+    for stage, table in r2.items():
+        for dof, value in table.items():
+            assert cli["r2"][stage][dof] == pytest.approx(value, abs=1e-12)
+
+
+def _solve_apply_export_reload(cfg, out, blend) -> str:
+    """The Blender side: solve, build, apply, export, save and reload; what it saw goes to RESULT."""
+    return f"""
         import numpy as np
         from synergy_control.operators import store, animation, character, activation
         scene = bpy.context.scene
@@ -85,9 +93,18 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
         RESULT["reloaded_r2"] = store.meta(scene, "results")["summary"]["r2"]
         RESULT["reloaded_rows"] = len(scene.synergy.r2)
         RESULT["reloaded_action"] = scene.synergy.armature.animation_data.action.name
-        """,
-        tmp_path,
-    )
+        """
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_solve_apply_export_reload_and_cli(tmp_path):
+    if not THROWING.exists():
+        pytest.skip("samples/configs/throwing.toml is not there yet")
+    cfg = quick_config(tmp_path)
+    out = tmp_path / "export"
+    blend = tmp_path / "solved.blend"
+    result = run_blender(_solve_apply_export_reload(cfg, out, blend), tmp_path)
     assert result["solve"] == ["FINISHED"]
     assert result["build"] == ["FINISHED"] and result["apply"] == ["FINISHED"]
     assert result["action"].endswith("coefficients") and result["recording_kept"]
@@ -110,26 +127,7 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
     assert "<mujoco" in (out / "model.xml").read_text()
 
     # The command line on the same config: the same r^2 to the last digit.
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "synergy_addon",
-            "solve",
-            str(cfg),
-            "--out",
-            str(tmp_path / "cli"),
-            "--no-plots",
-        ],
-        cwd=REPO,
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    cli = json.loads((tmp_path / "cli" / "results.json").read_text())
-    for stage, table in result["r2"].items():
-        for dof, value in table.items():
-            assert cli["r2"][stage][dof] == pytest.approx(value, abs=1e-12)
+    _assert_cli_gives(cfg, tmp_path / "cli", result["r2"])
     # The exported scene config reproduces the solve settings.
     from synergy_addon.config import load_config
 

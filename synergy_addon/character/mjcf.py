@@ -1,4 +1,4 @@
-"""The MuJoCo model (MJCF) generated from the skeleton and the muscle table.
+"""The MuJoCo model of the character, built as a ``mujoco.MjSpec`` from the skeleton and the muscle table.
 
 Model layout (names are the skeleton's):
 
@@ -6,28 +6,36 @@ Model layout (names are the skeleton's):
   ``hinge`` for rotations, applied in the skeleton's order), explicit
   inertials from the Dumas BSIP, capsules for display only (no contacts:
   the contact flag is off, the character is driven, not standing);
-* one fixed tendon per muscle, ``<fixed>`` with coefficient ``-r`` on its
-  DoF, so the tendon length is ``-r q`` and its velocity ``-r qdot`` (eqs 12,
-  13 up to a constant folded into the length range);
+* one fixed tendon per muscle, with coefficient ``-r`` on its DoF, so the
+  tendon length is ``-r q`` and its velocity ``-r qdot`` (eqs 12, 13 up to a
+  constant folded into the length range);
 * the muscle-driven joints carry the passive ``damping``, ``stiffness`` and
   ``springref`` of :class:`~.muscles.JointPassive` (zero for the literature
   character; stage 2 calibrates them);
 * one actuator per muscle, named like the muscle, MuJoCo's muscle gain and
   bias with ``dyntype="none"``: the control *is* the activation a(t). Its
-  ``lengthrange`` is written explicitly so that MuJoCo's normalised length
+  ``lengthrange`` is set explicitly so that MuJoCo's normalised length
   equals l_m / l_o of eq. 12 exactly (:func:`muscle_length_range`);
 * one drive actuator per other DoF, ``drive_<dof>``: force = ctrl - kp q - kv
   qdot, with ctrl = tau_ff + kp q_d + kv qdot_d set by :mod:`.simulate`.
   Muscle-driven joints are limited to their range, driven ones are not.
 
+The spec (:func:`build_spec`) is the model. Its MJCF text
+(:func:`spec_to_mjcf`) writes every number in full precision and compiles to
+the same ``MjModel`` (every array equal; tests/test_mjcf.py checks it against
+the golden models in tests/golden/); ``MjSpec.to_xml()`` rounds to 6 digits.
+
 Public API:
 
-* :func:`build_mjcf(skeleton, muscles=None, *, timestep=0.001, drive_frequency=...) -> str`
-* :func:`build_model(...) -> mujoco.MjModel` and :func:`compile_model(xml)`
+* :func:`build_spec(skeleton, muscles=None, *, timestep=0.001, drive_gains=None) -> mujoco.MjSpec`
+* :func:`build_mjcf(skeleton, muscles=None, *, timestep=0.001, drive_gains=None) -> str`,
+  :func:`spec_to_mjcf(spec) -> str`
+* :func:`build_model(...) -> (mujoco.MjModel, str)`, :func:`compile_model(xml)`, :func:`compile_spec(spec)`
 * :func:`write_mjcf(path, skeleton, muscles=None, ...)` (atomic write)
 * :func:`muscle_length_range(muscle)` and :func:`apply_muscle_parameters(model, muscles)`
   (in-place parameter change between runs, no recompilation)
-* :func:`actuator_names(skeleton, muscles)`, :func:`driven_dofs(skeleton, muscles)`
+* :func:`actuator_names(skeleton, muscles)`, :func:`driven_dofs(skeleton, muscles)`,
+  :func:`default_drive_gains(skeleton, muscles, frequency)`
 """
 
 from __future__ import annotations
@@ -35,7 +43,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
+from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
@@ -47,15 +55,9 @@ from .skeleton import Skeleton
 # to map the tendon length to l~; the length range below is derived from it).
 NORM_RANGE = (0.5, 1.6)
 DEFAULT_DRIVE_FREQUENCY = 1000.0  # rad/s, natural frequency of the drive PD loops
-
-
-def _f(x: float) -> str:
-    # shortest round-trip text: the file compiles to exactly the in-memory numbers
-    return repr(float(x))
-
-
-def _v(values) -> str:
-    return " ".join(_f(v) for v in values)
+GEOM_RGBA = (0.8, 0.7, 0.6, 1.0)
+MIN_INERTIA = 1e-8  # kg m^2, floor of each principal moment (MuJoCo refuses zero)
+MODEL_NAME = "synergy_character"
 
 
 def driven_dofs(skeleton: Skeleton, muscles: MuscleSet | None) -> list[str]:
@@ -84,17 +86,9 @@ def muscle_length_range(muscle: Muscle) -> tuple[float, float]:
 
 
 def _muscle_prm(muscles: MuscleSet, m: Muscle) -> list[float]:
-    return [
-        NORM_RANGE[0],
-        NORM_RANGE[1],
-        m.max_isometric_force,
-        1.0,
-        muscles.lmin,
-        muscles.lmax,
-        muscles.vmax,
-        muscles.fpmax,
-        muscles.fvmax,
-    ]
+    """gainprm (= biasprm) of a muscle actuator: l~ range, F_o, scale, lmin, lmax, vmax, fpmax, fvmax."""
+    curves = [muscles.lmin, muscles.lmax, muscles.vmax, muscles.fpmax, muscles.fvmax]
+    return [*NORM_RANGE, m.max_isometric_force, 1.0, *curves]
 
 
 def _check(skeleton: Skeleton, muscles: MuscleSet | None) -> None:
@@ -117,15 +111,249 @@ def _check(skeleton: Skeleton, muscles: MuscleSet | None) -> None:
             )
 
 
-def build_mjcf(
+def _set_options(spec, timestep: float, model_name: str) -> None:
+    """Compiler (radians, explicit inertials and limits, no length-range pass), options, geom default."""
+    import mujoco
+
+    spec.modelname = model_name
+    spec.compiler.degree = False
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.autolimits = False
+    spec.compiler.LRopt.mode = mujoco.mjtLRMode.mjLRMODE_NONE
+    spec.option.timestep = float(timestep)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    geom = spec.default.geom
+    geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+    geom.contype, geom.conaffinity, geom.group = 0, 0, 1
+    geom.rgba = list(GEOM_RGBA)
+
+
+def _add_joint(body, dof, passive) -> None:
+    """One joint per DoF; ``passive`` (a JointPassive) only on muscle-driven ones, which are limited."""
+    import mujoco
+
+    kind = mujoco.mjtJoint.mjJNT_SLIDE if dof.type == "translation" else mujoco.mjtJoint.mjJNT_HINGE
+    joint = body.add_joint(name=dof.name, type=kind, axis=[float(a) for a in dof.axis])
+    joint.range = [float(r) for r in dof.range_rad]
+    joint.limited = (
+        mujoco.mjtLimited.mjLIMITED_TRUE if passive is not None else mujoco.mjtLimited.mjLIMITED_FALSE
+    )
+    joint.armature = 0.0
+    if passive is not None:
+        joint.damping[0] = passive.damping
+        joint.stiffness[0] = passive.stiffness
+        joint.springref = passive.spring_angle
+
+
+def _add_segment(parent, seg, dof_by_name, muscles: MuscleSet | None) -> object:
+    """The segment's body in ``parent``: inertial, joints, display capsule. Returns the body."""
+    body = parent.add_body(name=seg.name, pos=[float(p) for p in seg.offset])
+    if seg.mass > 0:
+        body.explicitinertial = True
+        body.ipos = [float(c) for c in seg.com]
+        body.mass = float(seg.mass)
+        body.inertia = [max(float(i), MIN_INERTIA) for i in seg.inertia]
+    muscle_dofs = set(muscles.dofs) if muscles is not None else set()
+    for name in seg.dofs:
+        _add_joint(body, dof_by_name[name], muscles.joint(name) if name in muscle_dofs else None)
+    tip = np.asarray(seg.tip, dtype=float)
+    if np.linalg.norm(tip) > 1e-6:
+        radius = 0.02 if seg.mass > 1.0 else 0.012
+        body.add_geom(
+            name=seg.name + "_geom", fromto=[0.0, 0.0, 0.0, *tip.tolist()], size=[radius, 0.0, 0.0], mass=0.0
+        )
+    return body
+
+
+def _add_bodies(spec, skeleton: Skeleton, muscles: MuscleSet | None) -> None:
+    """The segments, parents before children, in the skeleton's order under each parent."""
+    children: dict[str | None, list] = {}
+    for seg in skeleton.segments:
+        children.setdefault(seg.parent, []).append(seg)
+    dof_by_name = {d.name: d for d in skeleton.dofs}
+    stack = [(spec.worldbody, seg) for seg in reversed(children.get(None, []))]
+    while stack:
+        parent, seg = stack.pop()
+        body = _add_segment(parent, seg, dof_by_name, muscles)
+        stack.extend((body, child) for child in reversed(children.get(seg.name, [])))
+
+
+def _add_muscles(spec, muscles: MuscleSet) -> None:
+    """A fixed tendon ``<muscle>_tendon`` (coefficient -r on the DoF) and a muscle actuator per muscle."""
+    import mujoco
+
+    for m in muscles.muscles:
+        tendon = spec.add_tendon(name=m.name + "_tendon")
+        tendon.wrap_joint(m.dof, -float(m.moment_arm))
+    for m in muscles.muscles:
+        prm = [float(p) for p in _muscle_prm(muscles, m)] + [0.0]
+        spec.add_actuator(
+            name=m.name,
+            target=m.name + "_tendon",
+            trntype=mujoco.mjtTrn.mjTRN_TENDON,
+            dyntype=mujoco.mjtDyn.mjDYN_NONE,
+            gaintype=mujoco.mjtGain.mjGAIN_MUSCLE,
+            biastype=mujoco.mjtBias.mjBIAS_MUSCLE,
+            gainprm=prm,
+            biasprm=prm,
+            lengthrange=[float(v) for v in muscle_length_range(m)],
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            ctrlrange=[0.0, 1.0],
+        )
+
+
+def _add_drives(spec, skeleton: Skeleton, muscles: MuscleSet | None, drive_gains: dict) -> None:
+    """``drive_<dof>`` on each driven DoF: force = ctrl - kp q - kv qdot."""
+    import mujoco
+
+    for dof in driven_dofs(skeleton, muscles):
+        kp, kv = drive_gains.get(dof, (0.0, 0.0))
+        spec.add_actuator(
+            name="drive_" + dof,
+            target=dof,
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gainprm=[1.0] + [0.0] * 9,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            biasprm=[0.0, -float(kp), -float(kv)] + [0.0] * 7,
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,
+        )
+
+
+# ---- MJCF text of the spec ------------------------------------------------------------
+# MjSpec.to_xml() (MuJoCo 4.0) writes numbers with 6 significant digits, so its
+# file compiles to a model that differs from the spec's by up to 1e-6 relative.
+# The writer below serialises the elements build_spec makes, each number in its
+# shortest round-trip form: the text compiles to exactly spec.compile().
+
+
+# spec elements the writer does not write (spec_to_mjcf refuses a spec holding any)
+_NOT_WRITTEN = "equalities sensors sites cameras lights pairs excludes keys meshes materials textures".split()
+_NOT_WRITTEN += "hfields flexes skins numerics texts tuples".split()
+_JOINT_FIELDS = "name type pos axis range limited armature springref"
+
+
+def _text(value) -> str:
+    """MJCF text of a spec field: numbers, bool, int, enum keyword (``mjJNT_HINGE`` -> ``hinge``), name."""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, np.ndarray):
+        if value.dtype == np.float32:  # rgba: the shortest text of each float32
+            return " ".join(str(v) for v in value)
+        return " ".join(map(repr, value.astype(float).tolist()))
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return escape(value, {'"': "&quot;"})
+    return value.name.split("_", 1)[1].lower()
+
+
+def _tag(pad: str, name: str, obj=None, fields: str = "", close: bool = True, **more) -> str:
+    """``<name field="..." .../>`` from the fields of ``obj`` named in ``fields``, then ``more``."""
+    attrs = {f: getattr(obj, f) for f in fields.split()} | more
+    text = " ".join(f'{k}="{_text(v)}"' for k, v in attrs.items())
+    return f"{pad}<{name} {text}{'/' if close else ''}>"
+
+
+def _xml_header(spec) -> list[str]:
+    import mujoco
+
+    c, o = spec.compiler, spec.option
+    angle = "degree" if c.degree else "radian"
+    inertia = mujoco.mjtInertiaFromGeom(c.inertiafromgeom)
+    contact = "disable" if o.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT else "enable"
+    return [
+        f"<mujoco model={quoteattr(spec.modelname)}>",
+        _tag("  ", "compiler", c, "autolimits", False, angle=angle, inertiafromgeom=inertia),
+        _tag("    ", "lengthrange", mode=mujoco.mjtLRMode(c.LRopt.mode)),
+        "  </compiler>",
+        _tag("  ", "option", o, "timestep gravity", False, integrator=mujoco.mjtIntegrator(o.integrator)),
+        f'    <flag contact="{contact}"/>',
+        "  </option>",
+        "  <default>",  # the class later geoms (the thrown ball's) inherit
+        _tag("    ", "geom", spec.default.geom, "type contype conaffinity group rgba"),
+        "  </default>",
+    ]
+
+
+def _xml_body(body, lines: list[str], depth: int) -> None:
+    pad = "  " * depth
+    lines.append(_tag(pad, "body", body, "name pos quat", close=False))
+    if body.explicitinertial:
+        inertial = {"pos": body.ipos, "quat": body.iquat, "diaginertia": body.inertia}
+        lines.append(_tag(pad + "  ", "inertial", body, "mass", **inertial))
+    for j in body.joints:
+        passive = {"damping": j.damping[0], "stiffness": j.stiffness[0]}
+        lines.append(_tag(pad + "  ", "joint", j, _JOINT_FIELDS, **passive))
+    for g in body.geoms:
+        fromto = not np.isnan(g.fromto[0])
+        shape = (
+            {"fromto": g.fromto, "size": g.size[0]}
+            if fromto
+            else {"pos": g.pos, "quat": g.quat, "size": g.size}
+        )
+        lines.append(_tag(pad + "  ", "geom", g, "name type mass contype conaffinity group rgba", **shape))
+    for child in body.bodies:
+        _xml_body(child, lines, depth + 1)
+    lines.append(f"{pad}</body>")
+
+
+def _xml_tendons(spec) -> list[str]:
+    import mujoco
+
+    lines = ["  <tendon>"]
+    for t in spec.tendons:
+        lines.append(_tag("    ", "fixed", t, "name", close=False))
+        for w in (t.path[k] for k in range(len(t.path))):  # indexing: iterating raises at the end
+            if w.type != mujoco.mjtWrap.mjWRAP_JOINT:
+                raise SolverError(f"tendon '{t.name}': only fixed (joint) tendons can be written")
+            lines.append(_tag("      ", "joint", w, "coef", joint=w.target.name))
+        lines.append("    </fixed>")
+    return lines + ["  </tendon>"] if len(lines) > 1 else []
+
+
+def _xml_actuators(spec) -> list[str]:
+    import mujoco
+
+    fields = "name dyntype gaintype biastype gainprm biasprm lengthrange ctrllimited ctrlrange"
+    lines = ["  <actuator>"]
+    for a in spec.actuators:
+        target = {mujoco.mjtTrn.mjTRN_JOINT: "joint", mujoco.mjtTrn.mjTRN_TENDON: "tendon"}[a.trntype]
+        lines.append(_tag("    ", "general", a, fields, **{target: a.target}))
+    return lines + ["  </actuator>"]
+
+
+def spec_to_mjcf(spec) -> str:
+    """The MJCF text of a spec from :func:`build_spec`, compiling to exactly ``spec.compile()``.
+
+    Unlike ``MjSpec.to_xml()`` it writes every number in full (shortest
+    round-trip) precision; it knows the elements :func:`build_spec` makes
+    (bodies, inertials, joints, geoms, fixed tendons, general actuators) and
+    refuses a spec with elements it would leave out.
+    """
+    extra = [kind for kind in _NOT_WRITTEN if len(getattr(spec, kind))]
+    if extra:
+        raise SolverError(f"the MJCF writer cannot write the spec's {', '.join(extra)}; use MjSpec.to_xml()")
+    lines = _xml_header(spec) + ["  <worldbody>"]
+    for body in spec.worldbody.bodies:
+        _xml_body(body, lines, 2)
+    lines.append("  </worldbody>")
+    lines += _xml_tendons(spec) + _xml_actuators(spec) + ["</mujoco>"]
+    return "\n".join(lines) + "\n"
+
+
+def build_spec(
     skeleton: Skeleton,
     muscles: MuscleSet | None = None,
     *,
     timestep: float = 0.001,
     drive_gains: dict[str, tuple[float, float]] | None = None,
-    model_name: str = "synergy_character",
-) -> str:
-    """The MJCF text of the character.
+    model_name: str = MODEL_NAME,
+):
+    """The character as a ``mujoco.MjSpec`` (not compiled; :func:`compile_spec` compiles it).
 
     Args:
         skeleton: segments and DoF.
@@ -133,91 +361,39 @@ def build_mjcf(
         timestep: integration step, seconds.
         drive_gains: DoF -> (kp [N m/rad or N/m], kv [N m s/rad or N s/m]) of
             the drive actuators; missing DoF get kp = kv = 0 (pure feed-forward).
+        model_name: the model's name.
     """
+    import mujoco
+
     _check(skeleton, muscles)
-    drive_gains = drive_gains or {}
-    muscle_dofs = set(muscles.dofs) if muscles is not None else set()
-    children: dict[str | None, list] = {}
-    for seg in skeleton.segments:
-        children.setdefault(seg.parent, []).append(seg)
-    dof_by_name = {d.name: d for d in skeleton.dofs}
-
-    lines = [
-        f"<mujoco model={quoteattr(model_name)}>",
-        '  <compiler angle="radian" inertiafromgeom="false" autolimits="false">',
-        '    <lengthrange mode="none"/>',
-        "  </compiler>",
-        f'  <option timestep="{_f(timestep)}" integrator="implicitfast" gravity="0 0 -9.81">',
-        '    <flag contact="disable"/>',
-        "  </option>",
-        "  <default>",
-        '    <geom type="capsule" contype="0" conaffinity="0" group="1" rgba="0.8 0.7 0.6 1"/>',
-        "  </default>",
-        "  <worldbody>",
-    ]
-
-    def emit(seg, depth: int) -> None:
-        pad = "  " * depth
-        lines.append(f'{pad}<body name={quoteattr(seg.name)} pos="{_v(seg.offset)}">')
-        if seg.mass > 0:
-            inertia = [max(i, 1e-8) for i in seg.inertia]
-            lines.append(
-                f'{pad}  <inertial pos="{_v(seg.com)}" mass="{_f(seg.mass)}" diaginertia="{_v(inertia)}"/>'
-            )
-        for name in seg.dofs:
-            dof = dof_by_name[name]
-            kind = "slide" if dof.type == "translation" else "hinge"
-            limited = "true" if name in muscle_dofs else "false"
-            passive = muscles.joint(name) if name in muscle_dofs else None
-            spring = (
-                f'stiffness="{_f(passive.stiffness)}" springref="{_f(passive.spring_angle)}" '
-                if passive is not None
-                else ""
-            )
-            lines.append(
-                f'{pad}  <joint name={quoteattr(name)} type="{kind}" axis="{_v(dof.axis)}" '
-                f'range="{_v(dof.range_rad)}" limited="{limited}" armature="0" '
-                f'damping="{_f(passive.damping if passive is not None else 0.0)}" {spring}/>'
-            )
-        tip = np.asarray(seg.tip)
-        if np.linalg.norm(tip) > 1e-6:
-            radius = 0.02 if seg.mass > 1.0 else 0.012
-            lines.append(
-                f'{pad}  <geom name={quoteattr(seg.name + "_geom")} fromto="0 0 0 {_v(tip)}" size="{_f(radius)}" mass="0"/>'
-            )
-        for child in children.get(seg.name, []):
-            emit(child, depth + 1)
-        lines.append(f"{pad}</body>")
-
-    for root in children.get(None, []):
-        emit(root, 2)
-    lines.append("  </worldbody>")
-
+    spec = mujoco.MjSpec()
+    _set_options(spec, timestep, model_name)
+    _add_bodies(spec, skeleton, muscles)
     if muscles is not None:
-        lines.append("  <tendon>")
-        for m in muscles.muscles:
-            lines.append(f"    <fixed name={quoteattr(m.name + '_tendon')}>")
-            lines.append(f'      <joint joint={quoteattr(m.dof)} coef="{_f(-m.moment_arm)}"/>')
-            lines.append("    </fixed>")
-        lines.append("  </tendon>")
-    lines.append("  <actuator>")
-    if muscles is not None:
-        for m in muscles.muscles:
-            prm = _v(_muscle_prm(muscles, m))
-            lines.append(
-                f'    <general name={quoteattr(m.name)} tendon={quoteattr(m.name + "_tendon")} dyntype="none" '
-                f'gaintype="muscle" biastype="muscle" gainprm="{prm}" biasprm="{prm}" '
-                f'lengthrange="{_v(muscle_length_range(m))}" ctrllimited="true" ctrlrange="0 1"/>'
-            )
-    for dof in driven_dofs(skeleton, muscles):
-        kp, kv = drive_gains.get(dof, (0.0, 0.0))
-        lines.append(
-            f'    <general name={quoteattr("drive_" + dof)} joint={quoteattr(dof)} gainprm="1" '
-            f'biastype="affine" biasprm="0 {_f(-kp)} {_f(-kv)}" ctrllimited="false"/>'
-        )
-    lines.append("  </actuator>")
-    lines.append("</mujoco>")
-    return "\n".join(lines) + "\n"
+        _add_muscles(spec, muscles)
+    _add_drives(spec, skeleton, muscles, drive_gains or {})
+    return spec
+
+
+def build_mjcf(
+    skeleton: Skeleton,
+    muscles: MuscleSet | None = None,
+    *,
+    timestep: float = 0.001,
+    drive_gains: dict[str, tuple[float, float]] | None = None,
+    model_name: str = MODEL_NAME,
+) -> str:
+    """The MJCF text of the character: :func:`spec_to_mjcf` of :func:`build_spec` (arguments as there)."""
+    spec = build_spec(skeleton, muscles, timestep=timestep, drive_gains=drive_gains, model_name=model_name)
+    return spec_to_mjcf(spec)
+
+
+def compile_spec(spec):
+    """Compile a spec into a ``mujoco.MjModel`` (errors become :class:`SolverError`)."""
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        raise SolverError(f"MuJoCo could not compile the character model: {exc}") from None
 
 
 def compile_model(xml: str):
@@ -239,7 +415,7 @@ def default_drive_gains(
     """
     import mujoco
 
-    model = compile_model(build_mjcf(skeleton, muscles))
+    model = compile_spec(build_spec(skeleton, muscles))
     data = mujoco.MjData(model)
     data.qpos[:] = skeleton.standing_pose()
     mujoco.mj_forward(model, data)
@@ -262,8 +438,8 @@ def build_model(
 ):
     """Compile the character with its drive gains; returns ``(MjModel, xml)``."""
     gains = default_drive_gains(skeleton, muscles, drive_frequency)
-    xml = build_mjcf(skeleton, muscles, timestep=timestep, drive_gains=gains)
-    return compile_model(xml), xml
+    spec = build_spec(skeleton, muscles, timestep=timestep, drive_gains=gains)
+    return compile_spec(spec), spec_to_mjcf(spec)
 
 
 def write_mjcf(

@@ -281,6 +281,117 @@ def _mirror_axis(axis: tuple[float, float, float]) -> tuple[float, float, float]
     return (-axis[0], axis[1], -axis[2])
 
 
+class _Builder:
+    """Segments and DoF appended in order, each body's inertia from its Dumas row."""
+
+    def __init__(self, scale: float, mass_kg: float) -> None:
+        self.s, self.mass_kg = scale, mass_kg
+        self.segments: list[Segment] = []
+        self.dofs: list[Dof] = []
+
+    def body(self, name, parent, offset, key, side="", table=(), *, share=1.0, tip=None, com_up=False):
+        """A segment with Dumas' ``key`` parameters and the DoF of ``table``; the tip is straight
+        down unless ``tip(length)`` says; ``com_up``: Dumas' origin is this segment's far end."""
+        length, mass, com, inertia = _bsip(key, side, self.s, self.mass_kg, share=share)
+        if com_up:
+            com = (com[0], com[1], length + com[2])
+        deg = np.pi / 180.0
+        for dof, kind, axis, lo, hi in table:
+            rng = (lo * deg, hi * deg) if kind == "rotation" else (lo, hi)
+            self.dofs.append(Dof(dof, name, kind, tuple(float(a) for a in axis), rng))
+        end = tip(length) if tip is not None else (0.0, 0.0, -length)
+        names = tuple(t[0] for t in table)
+        self.segments.append(Segment(name, parent, offset, length, mass, com, inertia, end, names, key))
+        return self.segments[-1]
+
+    def frame(self, name, parent, offset, length, tip) -> None:
+        """A massless welded frame (clavicle, toes)."""
+        zero = (0.0, 0.0, 0.0)
+        self.segments.append(Segment(name, parent, offset, length, 0.0, zero, zero, tip, ()))
+
+
+def _up(length: float) -> tuple[float, float, float]:
+    return (0.0, 0.0, length)
+
+
+def _add_trunk(b: _Builder) -> tuple[float, float]:
+    """Pelvis, torso and head; returns the pelvis's and the torso's lengths."""
+    # Pelvis: origin at the lumbar joint centre (Dumas' pelvis origin).
+    pelvis = b.body(
+        "pelvis",
+        None,
+        (0.0, 0.0, 0.0),
+        "pelvis",
+        table=[
+            ("pelvis_tx", "translation", _F, -50.0, 50.0),
+            ("pelvis_ty", "translation", _U, -5.0, 5.0),
+            ("pelvis_tz", "translation", _R, -50.0, 50.0),
+            ("pelvis_tilt", "rotation", _R, -180.0, 180.0),
+            ("pelvis_list", "rotation", _F, -180.0, 180.0),
+            ("pelvis_rotation", "rotation", _U, -180.0, 180.0),
+        ],
+    )
+    # Dumas' torso origin is the cervical joint centre; ours is the lumbar one below it.
+    lumbar = [
+        ("lumbar_extension", "rotation", _R, -90.0, 90.0),
+        ("lumbar_bending", "rotation", _F, -90.0, 90.0),
+        ("lumbar_rotation", "rotation", _U, -90.0, 90.0),
+    ]
+    torso = b.body("torso", "pelvis", (0.0, 0.0, 0.0), "torso", table=lumbar, tip=_up, com_up=True)
+    b.body("head", "torso", (0.0, 0.0, torso.length), "head_neck", tip=_up)
+    return pelvis.length, torso.length
+
+
+def _add_arm(b: _Builder, side: str, sign: float, torso_len: float) -> None:
+    """Clavicle, humerus, ulna, radius and hand of one side."""
+    s = b.s
+    ax = (lambda a: a) if side == "r" else _mirror_axis
+    # Clavicle: a massless frame from the sternoclavicular joint to the glenohumeral centre.
+    sc = (0.03 * s, sign * 0.02 * s, torso_len - 0.03 * s)
+    gh = (-0.03 * s, sign * 0.155 * s, -0.03 * s)
+    b.frame(f"clavicle_{side}", "torso", sc, float(np.linalg.norm(gh)), gh)
+    shoulder = [
+        (f"shoulder_flexion_{side}", "rotation", ax(_R), -90.0, 180.0),
+        (f"shoulder_adduction_{side}", "rotation", ax(_F), -180.0, 60.0),
+        (f"shoulder_rotation_{side}", "rotation", ax(_U), -180.0, 90.0),
+    ]
+    arm = b.body(f"humerus_{side}", f"clavicle_{side}", gh, "arm", side, shoulder)
+    # The Dumas forearm is shared equally by the ulna (elbow flexion) and the
+    # radius (pronation) so that at rest their sum is the Dumas forearm exactly.
+    elbow = [(f"elbow_flexion_{side}", "rotation", ax(_R), -10.0, 160.0)]
+    b.body(f"ulna_{side}", f"humerus_{side}", (0.0, 0.0, -arm.length), "forearm", side, elbow, share=0.5)
+    pro_sup = [(f"pro_sup_{side}", "rotation", ax(_U), -30.0, 180.0)]
+    fore = b.body(f"radius_{side}", f"ulna_{side}", (0.0, 0.0, 0.0), "forearm", side, pro_sup, share=0.5)
+    wrist = [
+        (f"wrist_flexion_{side}", "rotation", ax(_R), -90.0, 90.0),
+        (f"wrist_deviation_{side}", "rotation", ax(_F), -35.0, 45.0),
+    ]
+    b.body(f"hand_{side}", f"radius_{side}", (0.0, 0.0, -fore.length), "hand", side, wrist)
+
+
+def _add_leg(b: _Builder, side: str, sign: float, pelvis_len: float) -> None:
+    """Femur, tibia, calcaneus and toes of one side."""
+    s = b.s
+    ax = (lambda a: a) if side == "r" else _mirror_axis
+    hip = [
+        (f"hip_flexion_{side}", "rotation", ax(_R), -30.0, 120.0),
+        (f"hip_adduction_{side}", "rotation", ax(_F), -50.0, 30.0),
+        (f"hip_rotation_{side}", "rotation", ax(_U), -40.0, 40.0),
+    ]
+    thigh = b.body(f"femur_{side}", "pelvis", (0.0, sign * 0.0875 * s, -pelvis_len), "thigh", side, hip)
+    knee = [(f"knee_angle_{side}", "rotation", _L, -10.0, 140.0)]
+    leg = b.body(f"tibia_{side}", f"femur_{side}", (0.0, 0.0, -thigh.length), "leg", side, knee)
+    ankle_h = ANKLE_HEIGHT_MM / 1000.0 * s
+
+    def mtp(length: float) -> tuple[float, float, float]:  # the metatarsal heads
+        return (float(np.sqrt(max(length**2 - ankle_h**2, 0.0))), 0.0, -ankle_h)
+
+    ankle = [(f"ankle_angle_{side}", "rotation", _R, -40.0, 30.0)]
+    foot = b.body(f"calcn_{side}", f"tibia_{side}", (0.0, 0.0, -leg.length), "foot", side, ankle, tip=mtp)
+    # Toes: a massless welded frame at the metatarsal heads (Dumas' foot includes them).
+    b.frame(f"toes_{side}", f"calcn_{side}", foot.tip, 0.05 * s, (0.05 * s, 0.0, 0.0))
+
+
 def build_skeleton(height_m: float = 1.86, mass_kg: float = 72.0) -> Skeleton:
     """Build the 21-segment, 33-DoF skeleton scaled to a subject.
 
@@ -292,256 +403,13 @@ def build_skeleton(height_m: float = 1.86, mass_kg: float = 72.0) -> Skeleton:
         raise InputError(f"subject height {height_m!r} m is outside 0.5 to 2.5 m", field="subject.height_m")
     if not (np.isfinite(mass_kg) and 10.0 <= mass_kg <= 300.0):
         raise InputError(f"subject mass {mass_kg!r} kg is outside 10 to 300 kg", field="subject.mass_kg")
-    s = height_m / REFERENCE_HEIGHT_M
-    segs: list[Segment] = []
-    dofs: list[Dof] = []
-    deg = np.pi / 180.0
-
-    def add_dofs(segment: str, table) -> tuple[str, ...]:
-        for name, kind, axis, lo, hi in table:
-            rng = (lo * deg, hi * deg) if kind == "rotation" else (lo, hi)
-            dofs.append(Dof(name, segment, kind, tuple(float(a) for a in axis), rng))
-        return tuple(t[0] for t in table)
-
-    # Pelvis: origin at the lumbar joint centre (Dumas' pelvis origin).
-    length, mass, com, inertia = _bsip("pelvis", "", s, mass_kg)
-    root = add_dofs(
-        "pelvis",
-        [
-            ("pelvis_tx", "translation", _F, -50.0, 50.0),
-            ("pelvis_ty", "translation", _U, -5.0, 5.0),
-            ("pelvis_tz", "translation", _R, -50.0, 50.0),
-            ("pelvis_tilt", "rotation", _R, -180.0, 180.0),
-            ("pelvis_list", "rotation", _F, -180.0, 180.0),
-            ("pelvis_rotation", "rotation", _U, -180.0, 180.0),
-        ],
-    )
-    segs.append(
-        Segment(
-            "pelvis", None, (0.0, 0.0, 0.0), length, mass, com, inertia, (0.0, 0.0, -length), root, "pelvis"
-        )
-    )
-    pelvis_len = length
-
-    length, mass, com, inertia = _bsip("torso", "", s, mass_kg)
-    torso_len = length
-    # Dumas' torso origin is the cervical joint centre; ours is the lumbar one below it.
-    com = (com[0], com[1], length + com[2])
-    lumbar = add_dofs(
-        "torso",
-        [
-            ("lumbar_extension", "rotation", _R, -90.0, 90.0),
-            ("lumbar_bending", "rotation", _F, -90.0, 90.0),
-            ("lumbar_rotation", "rotation", _U, -90.0, 90.0),
-        ],
-    )
-    segs.append(
-        Segment(
-            "torso",
-            "pelvis",
-            (0.0, 0.0, 0.0),
-            length,
-            mass,
-            com,
-            inertia,
-            (0.0, 0.0, length),
-            lumbar,
-            "torso",
-        )
-    )
-    length, mass, com, inertia = _bsip("head_neck", "", s, mass_kg)
-    segs.append(
-        Segment(
-            "head",
-            "torso",
-            (0.0, 0.0, torso_len),
-            length,
-            mass,
-            com,
-            inertia,
-            (0.0, 0.0, length),
-            (),
-            "head_neck",
-        )
-    )
-
+    b = _Builder(height_m / REFERENCE_HEIGHT_M, mass_kg)
+    pelvis_len, torso_len = _add_trunk(b)
     for side, sign in (("r", -1.0), ("l", 1.0)):
-        ax = (lambda a: a) if side == "r" else _mirror_axis
-        # Clavicle: a massless frame from the sternoclavicular joint to the glenohumeral centre.
-        sc = (0.03 * s, sign * 0.02 * s, torso_len - 0.03 * s)
-        gh = (-0.03 * s, sign * 0.155 * s, -0.03 * s)
-        segs.append(
-            Segment(
-                f"clavicle_{side}",
-                "torso",
-                sc,
-                float(np.linalg.norm(gh)),
-                0.0,
-                (0.0, 0.0, 0.0),
-                (0.0, 0.0, 0.0),
-                gh,
-                (),
-            )
-        )
-        length, mass, com, inertia = _bsip("arm", side, s, mass_kg)
-        names = add_dofs(
-            f"humerus_{side}",
-            [
-                (f"shoulder_flexion_{side}", "rotation", ax(_R), -90.0, 180.0),
-                (f"shoulder_adduction_{side}", "rotation", ax(_F), -180.0, 60.0),
-                (f"shoulder_rotation_{side}", "rotation", ax(_U), -180.0, 90.0),
-            ],
-        )
-        segs.append(
-            Segment(
-                f"humerus_{side}",
-                f"clavicle_{side}",
-                gh,
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "arm",
-            )
-        )
-        arm_len = length
-        # The Dumas forearm is shared equally by the ulna (elbow flexion) and the
-        # radius (pronation) so that at rest their sum is the Dumas forearm exactly.
-        length, mass, com, inertia = _bsip("forearm", side, s, mass_kg, share=0.5)
-        names = add_dofs(f"ulna_{side}", [(f"elbow_flexion_{side}", "rotation", ax(_R), -10.0, 160.0)])
-        segs.append(
-            Segment(
-                f"ulna_{side}",
-                f"humerus_{side}",
-                (0.0, 0.0, -arm_len),
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "forearm",
-            )
-        )
-        names = add_dofs(f"radius_{side}", [(f"pro_sup_{side}", "rotation", ax(_U), -30.0, 180.0)])
-        segs.append(
-            Segment(
-                f"radius_{side}",
-                f"ulna_{side}",
-                (0.0, 0.0, 0.0),
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "forearm",
-            )
-        )
-        fore_len = length
-        length, mass, com, inertia = _bsip("hand", side, s, mass_kg)
-        names = add_dofs(
-            f"hand_{side}",
-            [
-                (f"wrist_flexion_{side}", "rotation", ax(_R), -90.0, 90.0),
-                (f"wrist_deviation_{side}", "rotation", ax(_F), -35.0, 45.0),
-            ],
-        )
-        segs.append(
-            Segment(
-                f"hand_{side}",
-                f"radius_{side}",
-                (0.0, 0.0, -fore_len),
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "hand",
-            )
-        )
-
+        _add_arm(b, side, sign, torso_len)
     for side, sign in (("r", -1.0), ("l", 1.0)):
-        ax = (lambda a: a) if side == "r" else _mirror_axis
-        length, mass, com, inertia = _bsip("thigh", side, s, mass_kg)
-        hip = (0.0, sign * 0.0875 * s, -pelvis_len)
-        names = add_dofs(
-            f"femur_{side}",
-            [
-                (f"hip_flexion_{side}", "rotation", ax(_R), -30.0, 120.0),
-                (f"hip_adduction_{side}", "rotation", ax(_F), -50.0, 30.0),
-                (f"hip_rotation_{side}", "rotation", ax(_U), -40.0, 40.0),
-            ],
-        )
-        segs.append(
-            Segment(
-                f"femur_{side}",
-                "pelvis",
-                hip,
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "thigh",
-            )
-        )
-        thigh_len = length
-        length, mass, com, inertia = _bsip("leg", side, s, mass_kg)
-        names = add_dofs(f"tibia_{side}", [(f"knee_angle_{side}", "rotation", _L, -10.0, 140.0)])
-        segs.append(
-            Segment(
-                f"tibia_{side}",
-                f"femur_{side}",
-                (0.0, 0.0, -thigh_len),
-                length,
-                mass,
-                com,
-                inertia,
-                (0.0, 0.0, -length),
-                names,
-                "leg",
-            )
-        )
-        leg_len = length
-        length, mass, com, inertia = _bsip("foot", side, s, mass_kg)
-        ankle_h = ANKLE_HEIGHT_MM / 1000.0 * s
-        mtp = (float(np.sqrt(max(length**2 - ankle_h**2, 0.0))), 0.0, -ankle_h)
-        names = add_dofs(f"calcn_{side}", [(f"ankle_angle_{side}", "rotation", _R, -40.0, 30.0)])
-        segs.append(
-            Segment(
-                f"calcn_{side}",
-                f"tibia_{side}",
-                (0.0, 0.0, -leg_len),
-                length,
-                mass,
-                com,
-                inertia,
-                mtp,
-                names,
-                "foot",
-            )
-        )
-        # Toes: a massless welded frame at the metatarsal heads (Dumas' foot includes them).
-        segs.append(
-            Segment(
-                f"toes_{side}",
-                f"calcn_{side}",
-                mtp,
-                0.05 * s,
-                0.0,
-                (0.0, 0.0, 0.0),
-                (0.0, 0.0, 0.0),
-                (0.05 * s, 0.0, 0.0),
-                (),
-            )
-        )
-
-    return Skeleton(tuple(segs), tuple(dofs), float(height_m), float(mass_kg))
+        _add_leg(b, side, sign, pelvis_len)
+    return Skeleton(tuple(b.segments), tuple(b.dofs), float(height_m), float(mass_kg))
 
 
 def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:

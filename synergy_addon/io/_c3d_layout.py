@@ -18,8 +18,8 @@ from ..errors import InputError
 from ._files import note
 from .limits import check_rate
 
-if TYPE_CHECKING:  # the codec is passed in; importing it here would be circular
-    from .c3d import _Codec
+if TYPE_CHECKING:  # the codec is passed in
+    from ._c3d_params import _Codec
 
 
 @dataclass

@@ -12,11 +12,13 @@ matrices are multiplied in the order the channels are listed, and a point of
 the child is carried to the parent by ``p_parent = offset + R @ p_child``.
 Any order of the three rotation channels and any placement of the position
 channels is accepted, on any joint.
+
+The rotation helpers live in ``euler`` and the bone-to-segment mapping in
+``bvh_bones``; both are importable from here.
 """
 
 from __future__ import annotations
 
-import difflib
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -26,7 +28,18 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SynergyWarning
-from ._files import cut_mid_line, read_text, write_text_atomic
+from ._files import cut_mid_line, read_text
+from .bvh_bones import (
+    REQUIRED_SEGMENTS,
+    SEGMENT_DOFS,
+    SEGMENT_PATTERNS,
+    _normalise,
+    guess_bone_mapping,
+    model_segments,
+    segment_dofs,
+)
+from .bvh_write import write_bvh
+from .euler import axis_rotation, euler_to_matrix, matrix_to_euler
 from .limits import (
     MAX_ABS_ANGLE_DEG,
     MAX_ABS_POSITION_M,
@@ -34,6 +47,25 @@ from .limits import (
     MIN_RATE_HZ,
     check_values,
 )
+
+__all__ = [
+    "CHANNEL_NAMES",
+    "REQUIRED_SEGMENTS",
+    "SEGMENT_DOFS",
+    "SEGMENT_PATTERNS",
+    "BVHFile",
+    "BVHJoint",
+    "_normalise",
+    "axis_rotation",
+    "euler_to_matrix",
+    "guess_bone_mapping",
+    "guess_length_unit",
+    "matrix_to_euler",
+    "model_segments",
+    "read_bvh",
+    "segment_dofs",
+    "write_bvh",
+]
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
@@ -169,54 +201,6 @@ class BVHFile:
         return self.local_translations()[:, 0] * self.length_unit_m
 
 
-def euler_to_matrix(angles: np.ndarray, axes: str) -> np.ndarray:
-    """Rotation matrices ``R = R_a0(angles[..., 0]) @ R_a1(...) @ ...`` for axes like ``"ZXY"``; radians."""
-    angles = np.asarray(angles, dtype=float)
-    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
-    for i, a in enumerate(axes):
-        out = out @ axis_rotation(a, angles[..., i])
-    return out
-
-
-def axis_rotation(axis: str, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices about the coordinate axis ``"X"``, ``"Y"`` or ``"Z"`` by ``angle`` radians."""
-    angle = np.asarray(angle, dtype=float)
-    c, s = np.cos(angle), np.sin(angle)
-    one, zero = np.ones_like(angle), np.zeros_like(angle)
-    if axis == "X":
-        rows = [[one, zero, zero], [zero, c, -s], [zero, s, c]]
-    elif axis == "Y":
-        rows = [[c, zero, s], [zero, one, zero], [-s, zero, c]]
-    elif axis == "Z":
-        rows = [[c, -s, zero], [s, c, zero], [zero, zero, one]]
-    else:
-        raise ValueError(f"axis must be X, Y or Z, not {axis!r}")
-    return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
-
-
-def matrix_to_euler(rot: np.ndarray, axes: str) -> np.ndarray:
-    """Angles (radians) ``(..., 3)`` such that ``euler_to_matrix(angles, axes) == rot`` for a Tait-Bryan order.
-
-    The middle angle is in [-pi/2, pi/2]; at gimbal lock the first angle takes the whole rotation.
-    """
-    if len(axes) != 3 or len(set(axes)) != 3:
-        raise ValueError(f"Tait-Bryan order of three distinct axes expected, got {axes!r}")
-    i, j, k = ("XYZ".index(a) for a in axes)
-    # sign of the permutation (i, j, k): +1 for XYZ, YZX, ZXY
-    sign = 1.0 if (j - i) % 3 == 1 else -1.0
-    rot = np.asarray(rot, dtype=float)
-    r_ik = rot[..., i, k]
-    b = np.arcsin(np.clip(sign * r_ik, -1.0, 1.0))
-    a = np.arctan2(-sign * rot[..., j, k], rot[..., k, k])
-    c = np.arctan2(-sign * rot[..., i, j], rot[..., i, i])
-    locked = np.abs(sign * r_ik) > 1 - 1e-12
-    if np.any(locked):
-        a_l = np.arctan2(sign * rot[..., k, j], rot[..., j, j])
-        a = np.where(locked, a_l, a)
-        c = np.where(locked, 0.0, c)
-    return np.stack([a, b, c], axis=-1)
-
-
 def _tokens_with_lines(text: str):
     for lineno, line in enumerate(text.splitlines(), start=1):
         for tok in line.split():
@@ -272,6 +256,40 @@ def _split_motion(text: str, path: Path) -> tuple[str, str]:
     return text[: m.start()], text[m.end() :]
 
 
+def _number(tokens: list[tuple[str, int]], idx: int, what: str, path: Path) -> float:
+    """The finite number at token ``idx`` of the hierarchy (an InputError naming its line)."""
+    tok, line = tokens[idx] if idx < len(tokens) else ("end of file", tokens[-1][1])
+    try:
+        x = float(tok)
+    except ValueError:
+        raise InputError(f"line {line}: expected a number for {what}, found '{tok}'", path=path) from None
+    if not np.isfinite(x):
+        raise InputError(f"line {line}: {what} is '{tok}'; it must be a finite number", path=path)
+    return x
+
+
+def _read_channels(tokens: list[tuple[str, int]], i: int, joint: BVHJoint, path: Path) -> int:
+    """The CHANNELS line at token ``i`` onto ``joint`` (canonical names); returns how many."""
+    line = tokens[i][1]
+    n = _channel_count(tokens, i + 1, path)
+    names = [t for t, _ in tokens[i + 2 : i + 2 + n]]
+    for t, ln in tokens[i + 2 : i + 2 + n]:
+        canonical = _CHANNEL_LOOKUP.get(t.lower())
+        if canonical is None:
+            raise InputError(
+                f"line {ln}: unknown channel '{t}' on joint '{joint.name}'; BVH channels are "
+                f"{', '.join(CHANNEL_NAMES)}",
+                path=path,
+                channel=t,
+            )
+        if canonical in joint.channels:
+            raise InputError(f"line {ln}: channel '{t}' twice on joint '{joint.name}'", path=path)
+        joint.channels.append(canonical)
+    if len(names) != n:
+        raise InputError(f"line {line}: joint '{joint.name}' declares {n} channels", path=path)
+    return n
+
+
 def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
     tokens = list(_tokens_with_lines(head))
     joints: list[BVHJoint] = []
@@ -281,16 +299,6 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
     col = 0
     i = 1  # skip HIERARCHY
     current: int | None = None
-
-    def number(idx: int, what: str) -> float:
-        tok, line = tokens[idx] if idx < len(tokens) else ("end of file", tokens[-1][1])
-        try:
-            x = float(tok)
-        except ValueError:
-            raise InputError(f"line {line}: expected a number for {what}, found '{tok}'", path=path) from None
-        if not np.isfinite(x):
-            raise InputError(f"line {line}: {what} is '{tok}'; it must be a finite number", path=path)
-        return x
 
     while i < len(tokens):
         tok, line = tokens[i]
@@ -328,7 +336,7 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
                 current = joints[closed].parent
             i += 1
         elif key == "OFFSET":
-            off = np.array([number(i + 1 + a, "OFFSET") for a in range(3)])
+            off = np.array([_number(tokens, i + 1 + a, "OFFSET", path) for a in range(3)])
             if in_end_site:
                 joints[current].end_site = off
             elif current is not None:
@@ -337,24 +345,8 @@ def _parse_hierarchy(head: str, path: Path) -> list[BVHJoint]:
         elif key == "CHANNELS":
             if current is None or in_end_site:
                 raise InputError(f"line {line}: CHANNELS outside a joint", path=path)
-            n = _channel_count(tokens, i + 1, path)
-            joint = joints[current]
-            names = [t for t, _ in tokens[i + 2 : i + 2 + n]]
-            for t, ln in tokens[i + 2 : i + 2 + n]:
-                canonical = _CHANNEL_LOOKUP.get(t.lower())
-                if canonical is None:
-                    raise InputError(
-                        f"line {ln}: unknown channel '{t}' on joint '{joint.name}'; BVH channels are "
-                        f"{', '.join(CHANNEL_NAMES)}",
-                        path=path,
-                        channel=t,
-                    )
-                if canonical in joint.channels:
-                    raise InputError(f"line {ln}: channel '{t}' twice on joint '{joint.name}'", path=path)
-                joint.channels.append(canonical)
-            if len(names) != n:
-                raise InputError(f"line {line}: joint '{joint.name}' declares {n} channels", path=path)
-            joint.first_channel = col
+            n = _read_channels(tokens, i, joints[current], path)
+            joints[current].first_channel = col
             col += n
             i += 2 + n
         else:
@@ -481,213 +473,3 @@ def _parse_motion(body: str, path: Path, n_channels: int, first_line: int):
 def _rotation_columns(joints: list[BVHJoint]) -> np.ndarray:
     cols = [j.first_channel + i for j in joints for i, c in enumerate(j.channels) if c.endswith("rotation")]
     return np.array(cols, dtype=int)
-
-
-def write_bvh(path: str | PathLike, bvh: BVHFile, precision: int = 6) -> None:
-    """Write ``bvh`` as a BVH file (rotations back to degrees), atomically."""
-    path = Path(path)
-    lines = ["HIERARCHY"]
-
-    def fmt(v: np.ndarray) -> str:
-        return " ".join(f"{x:.{precision}f}" for x in v)
-
-    def emit(k: int, depth: int) -> None:
-        j = bvh.joints[k]
-        pad = "\t" * depth
-        lines.append(f"{pad}{'ROOT' if j.parent is None else 'JOINT'} {j.name}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}\tOFFSET {fmt(j.offset)}")
-        lines.append(f"{pad}\tCHANNELS {len(j.channels)} {' '.join(j.channels)}".rstrip())
-        for c in bvh.children(k):
-            emit(c, depth + 1)
-        if j.end_site is not None:
-            lines.extend([f"{pad}\tEnd Site", pad + "\t{", f"{pad}\t\tOFFSET {fmt(j.end_site)}", pad + "\t}"])
-        lines.append(pad + "}")
-
-    for k, j in enumerate(bvh.joints):
-        if j.parent is None:
-            emit(k, 0)
-    # the file's channel order may differ from the in-memory columns after edits: rebuild it
-    order = [bvh.joints[k] for k in _file_order(bvh)]
-    cols = [j.first_channel + i for j in order for i in range(len(j.channels))]
-    data = bvh.motion[:, cols].copy()
-    rot = [n for n, c in enumerate(c for j in order for c in j.channels) if c.endswith("rotation")]
-    data[:, rot] = np.degrees(data[:, rot])
-    lines += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {bvh.frame_time_s:.8f}"]
-    lines += [fmt(row) for row in data]
-    write_text_atomic(path, "\n".join(lines) + "\n")
-
-
-def _file_order(bvh: BVHFile) -> list[int]:
-    order: list[int] = []
-
-    def visit(k: int) -> None:
-        order.append(k)
-        for c in bvh.children(k):
-            visit(c)
-
-    for k, j in enumerate(bvh.joints):
-        if j.parent is None:
-            visit(k)
-    return order
-
-
-# --- bone naming families --------------------------------------------------------------------
-# Model segment -> name patterns (regular expressions on the normalised bone name: prefix such as
-# "mixamorig:" removed, lower case, separators dropped, side marker replaced by "{s}" = l or r).
-# CMU: Hips, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase, LowerBack, Spine, Spine1, Neck, Head,
-#      LeftShoulder, LeftArm, LeftForeArm, LeftHand.
-# Mixamo: mixamorig:Hips, Spine, Spine1, Spine2, Neck, Head, LeftShoulder, LeftArm, LeftForeArm,
-#      LeftHand, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase.
-# Bandai-Namco motion dataset: Hips, Spine, Chest, Neck, Head, Shoulder_L, UpperArm_L, LowerArm_L,
-#      Hand_L, UpperLeg_L, LowerLeg_L, Foot_L, Toes_L.
-SEGMENT_PATTERNS: dict[str, tuple[str, ...]] = {
-    "pelvis": (r"hips?", r"pelvis", r"root", r"jointroot"),
-    "torso": (r"spine2", r"chest", r"spine1", r"upperchest", r"thorax", r"spine", r"torso"),
-    "head": (r"head",),
-    "clavicle_{s}": (r"{s}shoulder", r"{s}clavicle", r"{s}collar"),
-    "humerus_{s}": (r"{s}(upper)?arm", r"{s}humerus"),
-    "radius_{s}": (r"{s}(fore|lower)arm", r"{s}radius", r"{s}elbow", r"{s}ulna"),
-    "hand_{s}": (r"{s}hand", r"{s}wrist"),
-    "femur_{s}": (r"{s}(up|upper)leg", r"{s}thigh", r"{s}femur", r"{s}hip"),
-    "tibia_{s}": (r"{s}(lower)?leg", r"{s}shin", r"{s}knee", r"{s}tibia", r"{s}calf"),
-    "calcn_{s}": (r"{s}foot", r"{s}ankle", r"{s}calcn"),
-    "toes_{s}": (r"{s}toe(base|s)?", r"{s}toes"),
-}
-
-# The DoF each model segment's rotation (relative to its parent segment) drives; see motion.py.
-SEGMENT_DOFS: dict[str, tuple[str, ...]] = {
-    "pelvis": ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty", "pelvis_tz"),
-    "torso": ("lumbar_extension", "lumbar_bending", "lumbar_rotation"),
-    "head": ("neck_flexion", "neck_bending", "neck_rotation"),
-    "humerus_{s}": ("shoulder_flexion_{s}", "shoulder_adduction_{s}", "shoulder_rotation_{s}"),
-    "radius_{s}": ("elbow_flexion_{s}", "pro_sup_{s}"),
-    "hand_{s}": ("wrist_flexion_{s}", "wrist_deviation_{s}"),
-    "femur_{s}": ("hip_flexion_{s}", "hip_adduction_{s}", "hip_rotation_{s}"),
-    "tibia_{s}": ("knee_angle_{s}",),
-    "calcn_{s}": ("ankle_angle_{s}", "subtalar_angle_{s}"),
-    "toes_{s}": ("mtp_angle_{s}",),
-}
-
-# Segments the muscle-driven DoF need; a BVH that cannot provide them is refused.
-REQUIRED_SEGMENTS = ("pelvis", "torso", "humerus_r", "radius_r", "hand_r")
-
-
-def model_segments() -> list[str]:
-    """The model segments a BVH bone can be mapped onto, right side first."""
-    out = []
-    for seg in SEGMENT_PATTERNS:
-        out += [seg.format(s="r"), seg.format(s="l")] if "{s}" in seg else [seg]
-    return list(dict.fromkeys(out))
-
-
-def segment_dofs(segment: str) -> tuple[str, ...]:
-    """The model DoF names driven by ``segment``'s rotation."""
-    side = segment[-1] if segment.endswith(("_r", "_l")) else ""
-    key = segment[:-1] + "{s}" if side else segment
-    return tuple(d.format(s=side) for d in SEGMENT_DOFS.get(key, ()))
-
-
-_PREFIX = re.compile(r"^.*[:|]")  # "mixamorig:Hips", "Armature|Hips"
-
-
-def _normalise(name: str) -> tuple[str, str]:
-    """(name without side marker, side 'l'/'r'/'') of a bone name."""
-    base = _PREFIX.sub("", name)
-    base = re.sub(r"^(bip\d*|joint|def|mixamorig\d*)[_\s.]*", "", base, flags=re.IGNORECASE)
-    side = ""
-    patterns = [
-        (r"^(left|right)", 1),
-        (r"(left|right)$", 1),
-        (r"^([lr])(?=[A-Z_.\s])", 1),
-        (r"[_.\s]([lr])$", 1),
-        (r"^([lr])[_.\s]", 1),
-    ]
-    for pat, group in patterns:
-        m = re.search(pat, base, flags=0 if "A-Z" in pat else re.IGNORECASE)
-        if m:
-            side = m.group(group)[0].lower()
-            base = base[: m.start(group)] + base[m.end(group) :]
-            break
-    return re.sub(r"[^a-z0-9]", "", base.lower()), side
-
-
-# The model segment above each one, to find candidate bones by position in the hierarchy.
-_PARENT_SEGMENT = {
-    "torso": "pelvis",
-    "head": "torso",
-    "clavicle": "torso",
-    "humerus": "clavicle",
-    "radius": "humerus",
-    "hand": "radius",
-    "femur": "pelvis",
-    "tibia": "femur",
-    "calcn": "tibia",
-    "toes": "calcn",
-}
-
-
-def _candidates(bvh: BVHFile, seg: str, mapping: dict[str, str], used: set[str], n: int = 4) -> list[str]:
-    """Unmapped bones that could be ``seg``: below its nearest mapped ancestor, nearest first, then by name."""
-    base, _, side = seg.partition("_")
-    up = _PARENT_SEGMENT.get(base)
-    anchor = None
-    while up is not None:
-        key = up if up in ("pelvis", "torso", "head") else f"{up}_{side}"
-        if key in mapping:
-            anchor = bvh.index(mapping[key])
-            break
-        up = _PARENT_SEGMENT.get(up)
-    found: list[str] = []
-    if anchor is not None:
-        level = [anchor]
-        for _ in range(4):
-            level = [c for k in level for c in bvh.children(k)]
-            found += [bvh.joints[c].name for c in level if bvh.joints[c].name not in used]
-    unmapped = [nm for nm in bvh.names if nm not in used]
-    by_name = difflib.get_close_matches(base, [nm.lower() for nm in unmapped], n=n, cutoff=0.3)
-    found += [nm for nm in unmapped if nm.lower() in by_name]
-    return list(dict.fromkeys(found))[:n] or unmapped[:n]
-
-
-def guess_bone_mapping(bvh: BVHFile, required: tuple[str, ...] = REQUIRED_SEGMENTS) -> dict[str, str]:
-    """Map model segments onto BVH bones from the names (CMU, Mixamo, Bandai-Namco and similar).
-
-    Returns ``{model_segment: bone_name}`` for every segment found. Each
-    segment takes the first pattern of :data:`SEGMENT_PATTERNS` that matches
-    a bone; for the torso the bone highest up the spine below the neck wins.
-    Raises :class:`InputError` when a segment of ``required`` is not found,
-    naming the DoF left unmapped and listing candidate bones.
-    """
-    normalised = {j.name: _normalise(j.name) for j in bvh.joints}
-    mapping: dict[str, str] = {}
-    used: set[str] = set()
-    for key, patterns in SEGMENT_PATTERNS.items():
-        sides = ("r", "l") if "{s}" in key else ("",)
-        for side in sides:
-            seg = key.format(s=side)
-            for pat in patterns:
-                rx = re.compile("^" + pat.replace("{s}", "") + "$")
-                hits = [
-                    n
-                    for n, (base, sd) in normalised.items()
-                    if sd == side and n not in used and rx.match(base)
-                ]
-                if hits:
-                    mapping[seg] = hits[0]
-                    used.add(hits[0])
-                    break
-    missing = [s for s in required if s not in mapping]
-    if missing:
-        lines = []
-        for seg in missing:
-            dofs = ", ".join(segment_dofs(seg)) or "none"
-            cands = _candidates(bvh, seg, mapping, used)
-            lines.append(f"segment '{seg}' (DoF {dofs}): candidates {', '.join(cands) or 'none'}")
-        raise InputError(
-            "cannot map the skeleton's bones onto the model: "
-            + "; ".join(lines)
-            + ". Give the mapping explicitly (model segment -> bone name).",
-            path=bvh.source or None,
-        )
-    return mapping

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,40 +63,37 @@ def _chars(strings: list[str], width: int | None = None) -> tuple[tuple[int, ...
     return (width, len(strings)), data
 
 
-def write_c3d(
-    path: str | os.PathLike,
-    markers: MarkerRecording | None = None,
-    analogs: Recording | None = None,
-    events: list[Event] | tuple[Event, ...] = (),
-    *,
-    analog_descriptions: list[str] | None = None,
-    processor: str = "Intel",
-) -> None:
-    """Write a float C3D file with POINT, ANALOG, TRIAL and EVENT groups.
+_GROUP_IDS = {"POINT": 1, "ANALOG": 2, "TRIAL": 3, "EVENT": 4}
 
-    Markers are written in millimetres (NaN as invalid points, residual -1);
-    analog channels in volts (UNITS "V", SCALE 1, OFFSET 0, GEN_SCALE 1).
-    The analog rate must be a whole multiple of the marker rate (the ratio
-    is the number of analog samples per frame); without markers the point
-    rate is the analog rate. ``analog_descriptions`` fill
-    ANALOG:DESCRIPTIONS (e.g. "EMG" so other programs see the EMG channels
-    as such). ``processor`` ("Intel", "DEC" or "MIPS") exists
-    to test readers on every byte order; Intel is what every reader takes.
-    The file is written atomically.
-    """
-    path = Path(path)
-    codes = {v: k for k, v in _PROCESSOR_NAMES.items()}
-    if processor not in codes:
-        raise InputError(f"processor must be one of {', '.join(codes)}, not '{processor}'", path=path)
-    enc = _Encoder(codes[processor])
+
+def _signed16(v: int) -> int:
+    return v - 65536 if v > 32767 else v
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """What the header and the parameters say about the frames: rates, counts, first and last frame."""
+
+    point_rate: float
+    n_frames: int
+    ratio: int  # analog samples per frame
+    n_points: int
+    n_analog: int
+    first_frame: int
+
+    @property
+    def last_frame(self) -> int:
+        return self.first_frame + self.n_frames - 1
+
+
+def _layout(path: Path, markers: MarkerRecording | None, analogs: Recording | None) -> _Layout:
+    """The frame layout of markers and analogs written together (an InputError if they do not fit)."""
     if markers is None and analogs is None:
         raise InputError("nothing to write: give markers, analogs or both", path=path)
     if markers is not None:
-        point_rate = markers.rate_hz
-        n_frames = markers.n_frames
+        point_rate, n_frames = markers.rate_hz, markers.n_frames
     else:
-        point_rate = analogs.rate_hz
-        n_frames = analogs.n_samples
+        point_rate, n_frames = analogs.rate_hz, analogs.n_samples
     ratio = 0
     if analogs is not None:
         ratio_f = analogs.rate_hz / point_rate
@@ -126,97 +124,115 @@ def write_c3d(
             path=path,
         )
     first_frame = int(round(start_time * point_rate)) + 1
-    last_frame = first_frame + n_frames - 1
+    return _Layout(point_rate, n_frames, ratio, n_points, n_analog, first_frame)
 
-    groups: list[bytes] = []
-    gid = {"POINT": 1, "ANALOG": 2, "TRIAL": 3, "EVENT": 4}
-    for g, i in gid.items():
-        groups.append(_group_bytes(enc, i, g))
 
-    def p_int(g: str, name: str, values: list[int], scalar: bool = True) -> None:
+class _Parameters:
+    """The parameter section, one parameter at a time."""
+
+    def __init__(self, enc: _Encoder) -> None:
+        self.enc = enc
+        self.parts = [_group_bytes(enc, i, g) for g, i in _GROUP_IDS.items()]
+
+    def raw(self, g: str, name: str, dtype: int, dims: tuple[int, ...], data: bytes) -> None:
+        self.parts.append(_param_bytes(self.enc, _GROUP_IDS[g], name, dtype, dims, data))
+
+    def ints(self, g: str, name: str, values: list[int], scalar: bool = True) -> None:
         dims = () if scalar and len(values) == 1 else (len(values),)
-        groups.append(_param_bytes(enc, gid[g], name, 2, dims, enc.i2(values)))
+        self.raw(g, name, 2, dims, self.enc.i2(values))
 
-    def p_float(g: str, name: str, values: list[float], scalar: bool = True) -> None:
-        dims = () if scalar and len(values) == 1 else (len(values),)
-        groups.append(_param_bytes(enc, gid[g], name, 4, dims, enc.f4(values)))
+    def floats(self, g: str, name: str, values: list[float]) -> None:
+        dims = () if len(values) == 1 else (len(values),)
+        self.raw(g, name, 4, dims, self.enc.f4(values))
 
-    def p_chars(g: str, name: str, strings: list[str]) -> None:
+    def chars(self, g: str, name: str, strings: list[str]) -> None:
         # more than 255 labels go on in LABELS2, LABELS3... (a dimension is one byte)
         for k in range(0, max(len(strings), 1), 255):
             dims, data = _chars(strings[k : k + 255])
-            groups.append(_param_bytes(enc, gid[g], name + (str(k // 255 + 1) if k else ""), -1, dims, data))
+            self.raw(g, name + (str(k // 255 + 1) if k else ""), -1, dims, data)
 
-    def p_text(g: str, name: str, text: str) -> None:
+    def text(self, g: str, name: str, text: str) -> None:
         data = text.encode("utf-8")
-        groups.append(_param_bytes(enc, gid[g], name, -1, (len(data),), data))
+        self.raw(g, name, -1, (len(data),), data)
 
-    def signed16(v: int) -> int:
-        return v - 65536 if v > 32767 else v
 
-    p_int("POINT", "USED", [signed16(n_points)])
-    p_float("POINT", "SCALE", [-1.0])
-    p_float("POINT", "RATE", [point_rate])
-    p_int("POINT", "FRAMES", [signed16(min(n_frames, 65535))])
-    p_text("POINT", "UNITS", "mm")
-    if n_points:
-        p_chars("POINT", "LABELS", list(markers.labels))
-        p_chars("POINT", "DESCRIPTIONS", [""] * n_points)
-    p_int("ANALOG", "USED", [signed16(n_analog)])
-    if n_analog:
-        p_float("ANALOG", "RATE", [analogs.rate_hz])
-        p_float("ANALOG", "GEN_SCALE", [1.0])
-        for k in range(0, n_analog, 255):
-            suffix = str(k // 255 + 1) if k else ""
-            n_k = min(255, n_analog - k)
-            groups.append(_param_bytes(enc, gid["ANALOG"], "SCALE" + suffix, 4, (n_k,), enc.f4([1.0] * n_k)))
-            groups.append(_param_bytes(enc, gid["ANALOG"], "OFFSET" + suffix, 2, (n_k,), enc.i2([0] * n_k)))
-        p_chars("ANALOG", "LABELS", list(analogs.channels))
-        descriptions = list(analog_descriptions or [])
-        if len(descriptions) not in (0, n_analog):
-            raise InputError(f"{len(descriptions)} analog descriptions for {n_analog} channels", path=path)
-        p_chars("ANALOG", "DESCRIPTIONS", descriptions or [""] * n_analog)
-        p_chars("ANALOG", "UNITS", ["V"] * n_analog)
-        p_text("ANALOG", "FORMAT", "SIGNED")
-    p_int("TRIAL", "ACTUAL_START_FIELD", [signed16(first_frame & 0xFFFF), first_frame >> 16], scalar=False)
-    p_int("TRIAL", "ACTUAL_END_FIELD", [signed16(last_frame & 0xFFFF), last_frame >> 16], scalar=False)
-    events = list(events)
-    if len(events) > 255:
-        raise InputError(
-            f"{len(events)} events: a C3D EVENT group holds at most 255; split the trial or drop events",
-            path=path,
-        )
-    p_int("EVENT", "USED", [len(events)])
+def _analog_parameters(p: _Parameters, analogs: Recording, descriptions: list[str]) -> None:
+    n_analog = len(analogs.channels)
+    p.floats("ANALOG", "RATE", [analogs.rate_hz])
+    p.floats("ANALOG", "GEN_SCALE", [1.0])
+    for k in range(0, n_analog, 255):
+        suffix = str(k // 255 + 1) if k else ""
+        n_k = min(255, n_analog - k)
+        p.raw("ANALOG", "SCALE" + suffix, 4, (n_k,), p.enc.f4([1.0] * n_k))
+        p.raw("ANALOG", "OFFSET" + suffix, 2, (n_k,), p.enc.i2([0] * n_k))
+    p.chars("ANALOG", "LABELS", list(analogs.channels))
+    p.chars("ANALOG", "DESCRIPTIONS", descriptions or [""] * n_analog)
+    p.chars("ANALOG", "UNITS", ["V"] * n_analog)
+    p.text("ANALOG", "FORMAT", "SIGNED")
+
+
+def _parameter_section(
+    enc: _Encoder,
+    processor: int,
+    lay: _Layout,
+    markers,
+    analogs,
+    events: list[Event],
+    descriptions: list[str],
+) -> tuple[bytes, int]:
+    """The parameter blocks (padded to 512 bytes) and DATA_START, the first block of the frames."""
+    p = _Parameters(enc)
+    p.ints("POINT", "USED", [_signed16(lay.n_points)])
+    p.floats("POINT", "SCALE", [-1.0])
+    p.floats("POINT", "RATE", [lay.point_rate])
+    p.ints("POINT", "FRAMES", [_signed16(min(lay.n_frames, 65535))])
+    p.text("POINT", "UNITS", "mm")
+    if lay.n_points:
+        p.chars("POINT", "LABELS", list(markers.labels))
+        p.chars("POINT", "DESCRIPTIONS", [""] * lay.n_points)
+    p.ints("ANALOG", "USED", [_signed16(lay.n_analog)])
+    if lay.n_analog:
+        _analog_parameters(p, analogs, descriptions)
+    first, last = lay.first_frame, lay.last_frame
+    p.ints("TRIAL", "ACTUAL_START_FIELD", [_signed16(first & 0xFFFF), first >> 16], scalar=False)
+    p.ints("TRIAL", "ACTUAL_END_FIELD", [_signed16(last & 0xFFFF), last >> 16], scalar=False)
+    p.ints("EVENT", "USED", [len(events)])
     if events:
         times = np.array([[e.time_s // 60.0, e.time_s - 60.0 * (e.time_s // 60.0)] for e in events])
-        groups.append(_param_bytes(enc, gid["EVENT"], "TIMES", 4, (2, len(events)), enc.f4(times.ravel())))
-        p_chars("EVENT", "LABELS", [e.label for e in events])
-        p_chars("EVENT", "CONTEXTS", [e.context for e in events])
-
+        p.raw("EVENT", "TIMES", 4, (2, len(events)), enc.f4(times.ravel()))
+        p.chars("EVENT", "LABELS", [e.label for e in events])
+        p.chars("EVENT", "CONTEXTS", [e.context for e in events])
     # DATA_START is only known once the parameter size is: a placeholder of the same size is replaced
-    groups.append(_param_bytes(enc, gid["POINT"], "DATA_START", 2, (), enc.i2([0])))
-    n_param_blocks = (4 + len(b"".join(groups)) + 2 + 511) // 512
+    p.ints("POINT", "DATA_START", [0])
+    n_param_blocks = (4 + len(b"".join(p.parts)) + 2 + 511) // 512
     data_start = 2 + n_param_blocks
-    groups[-1] = _param_bytes(enc, gid["POINT"], "DATA_START", 2, (), enc.i2([signed16(data_start)]))
-    body = b"".join(groups) + struct.pack("<bb", 0, 0)
-    params = struct.pack("<BBBB", 1, 0x50, n_param_blocks, codes[processor]) + body
-    params = params.ljust(n_param_blocks * 512, b"\x00")
+    p.parts[-1] = _param_bytes(enc, _GROUP_IDS["POINT"], "DATA_START", 2, (), enc.i2([_signed16(data_start)]))
+    body = b"".join(p.parts) + struct.pack("<bb", 0, 0)
+    params = struct.pack("<BBBB", 1, 0x50, n_param_blocks, processor) + body
+    return params.ljust(n_param_blocks * 512, b"\x00"), data_start
 
+
+def _header(enc: _Encoder, lay: _Layout, data_start: int, events: list[Event]) -> bytes:
     header = bytearray(512)
     header[0:2] = bytes([2, 0x50])
-    words = enc.u2([n_points, n_analog * ratio, min(first_frame, 65535), min(last_frame, 65535), 10])
-    header[2:12] = words
+    first, last = min(lay.first_frame, 65535), min(lay.last_frame, 65535)
+    header[2:12] = enc.u2([lay.n_points, lay.n_analog * lay.ratio, first, last, 10])
     header[12:16] = enc.f4([-1.0])
-    header[16:20] = enc.u2([min(data_start, 65535), ratio])
-    header[20:24] = enc.f4([point_rate])
+    header[16:20] = enc.u2([min(data_start, 65535), lay.ratio])
+    header[20:24] = enc.f4([lay.point_rate])
     if events:
         header[298:302] = enc.i2([12345, min(len(events), 18)])
         for i, e in enumerate(events[:18]):
             header[304 + 4 * i : 308 + 4 * i] = enc.f4([e.time_s])
             header[376 + i] = 1
             header[396 + 4 * i : 400 + 4 * i] = e.label.encode("ascii", "replace")[:4].ljust(4, b" ")
+    return bytes(header)
 
-    frame = np.zeros((n_frames, 4 * n_points + n_analog * ratio))
+
+def _frames(lay: _Layout, markers, analogs) -> np.ndarray:
+    """Every frame's points (x, y, z mm, residual; -1 where invalid) then its analog samples."""
+    n_frames, n_points = lay.n_frames, lay.n_points
+    frame = np.zeros((n_frames, 4 * n_points + lay.n_analog * lay.ratio))
     if n_points:
         pos_mm = markers.positions * 1000.0
         invalid = ~np.all(np.isfinite(pos_mm), axis=2)
@@ -224,8 +240,50 @@ def write_c3d(
         pts[:, :, :3] = np.where(invalid[:, :, None], 0.0, pos_mm)
         pts[:, :, 3] = np.where(invalid, -1.0, 0.0)
         frame[:, : 4 * n_points] = pts.reshape(n_frames, 4 * n_points)
-    if n_analog:
-        frame[:, 4 * n_points :] = analogs.data.T.reshape(n_frames, ratio * n_analog)
-    payload = bytes(header) + params + enc.f4(frame.ravel())
+    if lay.n_analog:
+        frame[:, 4 * n_points :] = analogs.data.T.reshape(n_frames, lay.ratio * lay.n_analog)
+    return frame
+
+
+def write_c3d(
+    path: str | os.PathLike,
+    markers: MarkerRecording | None = None,
+    analogs: Recording | None = None,
+    events: list[Event] | tuple[Event, ...] = (),
+    *,
+    analog_descriptions: list[str] | None = None,
+    processor: str = "Intel",
+) -> None:
+    """Write a float C3D file with POINT, ANALOG, TRIAL and EVENT groups.
+
+    Markers are written in millimetres (NaN as invalid points, residual -1);
+    analog channels in volts (UNITS "V", SCALE 1, OFFSET 0, GEN_SCALE 1).
+    The analog rate must be a whole multiple of the marker rate (the ratio
+    is the number of analog samples per frame); without markers the point
+    rate is the analog rate. ``analog_descriptions`` fill
+    ANALOG:DESCRIPTIONS (e.g. "EMG" so other programs see the EMG channels
+    as such). ``processor`` ("Intel", "DEC" or "MIPS") exists
+    to test readers on every byte order; Intel is what every reader takes.
+    The file is written atomically.
+    """
+    path = Path(path)
+    codes = {v: k for k, v in _PROCESSOR_NAMES.items()}
+    if processor not in codes:
+        raise InputError(f"processor must be one of {', '.join(codes)}, not '{processor}'", path=path)
+    enc = _Encoder(codes[processor])
+    lay = _layout(path, markers, analogs)
+    descriptions = list(analog_descriptions or [])
+    if lay.n_analog and len(descriptions) not in (0, lay.n_analog):
+        raise InputError(f"{len(descriptions)} analog descriptions for {lay.n_analog} channels", path=path)
+    events = list(events)
+    if len(events) > 255:
+        raise InputError(
+            f"{len(events)} events: a C3D EVENT group holds at most 255; split the trial or drop events",
+            path=path,
+        )
+    params, data_start = _parameter_section(
+        enc, codes[processor], lay, markers, analogs, events, descriptions
+    )
+    payload = _header(enc, lay, data_start, events) + params + enc.f4(_frames(lay, markers, analogs).ravel())
     payload = payload.ljust(((len(payload) + 511) // 512) * 512, b"\x00")
     write_bytes_atomic(path, payload)

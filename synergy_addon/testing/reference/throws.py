@@ -65,19 +65,28 @@ MAX_SCALE_STEPS = 6
 
 
 @dataclass(frozen=True)
-class Throw:
-    """One throw of the protocol (times in seconds from the start of the recording)."""
+class ThrowSlot:
+    """One throw of a protocol, in its slot (times in seconds from the start of the recording).
+
+    A protocol's own variation of each throw (tempo, burst timing) is added by a subclass.
+    """
 
     index: int
     distance_m: float
     gain: float
     shift_s: float
-    tempo: float
     start_s: float
 
     @property
     def stop_s(self) -> float:
         return self.start_s + SLOT_S
+
+
+@dataclass(frozen=True)
+class Throw(ThrowSlot):
+    """One throw of the reference arm's protocol; ``tempo`` stretches its timing."""
+
+    tempo: float
 
     @property
     def name(self) -> str:
@@ -92,11 +101,12 @@ def protocol(rng: np.random.Generator, n_throws: int = 18) -> list[Throw]:
         gain = GAIN_BY_DISTANCE[d] * float(np.exp(GAIN_SPREAD * rng.standard_normal()))
         shift = float(TIMING_SPREAD_S * rng.standard_normal())
         tempo = float(np.exp(TEMPO_SPREAD * rng.standard_normal()))
-        out.append(Throw(k, d, gain, shift, tempo, LEAD_IN_S + k * SLOT_S))
+        out.append(Throw(k, d, gain, shift, LEAD_IN_S + k * SLOT_S, tempo=tempo))
     return out
 
 
-def duration_s(throws: list[Throw]) -> float:
+def duration_s(throws: list[ThrowSlot]) -> float:
+    """From the start of the recording to the end of the last throw's slot and the lead-out."""
     return throws[-1].stop_s + LEAD_IN_S
 
 
@@ -252,6 +262,7 @@ def feasible_scale(dyn: ArmDynamics, throws: list[Throw]) -> float:
 
 __all__ = [
     "Throw",
+    "ThrowSlot",
     "designed_motion",
     "feasible_scale",
     "protocol",
