@@ -71,9 +71,22 @@ def summarise(result, label: str, generate_s: float = 0.0) -> dict:
     }
 
 
-def run_arm(seed: int, index: int, keep: str | None) -> dict:
-    """Generate, write and solve arm ``index`` of family ``seed`` (in a worker process)."""
+def _configured(path, calibrate: str, validate_stages: list[str]):
+    """The arm's config, calibrated on its own ``calibrate`` windows or (``"replay"``) the replayed throw only."""
+    from dataclasses import replace
+
     from synergy_addon.config import load_config
+
+    config = load_config(path)
+    trials = replace(config.trials, validate_stages=list(validate_stages))
+    if calibrate == "replay":
+        trials = replace(trials, calibrate=[])
+    return replace(config, trials=trials)
+
+
+def run_arm(seed: int, index: int, keep: str | None, calibrate: str = "config",
+            validate_stages: tuple[str, ...] = ("parameters", "coefficients")) -> dict:  # fmt: skip
+    """Generate, write and solve arm ``index`` of family ``seed`` (in a worker process)."""
     from synergy_addon.pipeline import run_pipeline
 
     arm = reference_arm(seed, index)
@@ -84,8 +97,9 @@ def run_arm(seed: int, index: int, keep: str | None) -> dict:
         generate_s = time.perf_counter() - t
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            result = run_pipeline(load_config(config))
+            result = run_pipeline(_configured(config, calibrate, list(validate_stages)))
     out = summarise(result, arm.name, generate_s)
+    out["calibrated"] = list(result.calibration_labels)
     out["design_scale"] = arm.recording["scale"]
     return out
 
@@ -176,6 +190,9 @@ def render(rows: list[dict], lifting, args, wall_s: float) -> str:
     """The whole report as markdown (rows in arm order; lifting a summary or a reason)."""
     rows = sorted(rows, key=lambda r: r["label"])
     lines = [f"## Reference family seed {args.seed}: {len(rows)} of {args.count} arms", ""]
+    if rows and rows[0].get("calibrated"):
+        lines += [f"Stage 2 calibrated on: {', '.join(rows[0]['calibrated'])} (`--calibrate {args.calibrate}`); "
+                  f"validation stages: {args.validate_stages or 'none'}.", ""]  # fmt: skip
     lines += per_arm_table(rows) + ["", "### Distribution over the family", ""]
     lines += distribution_table(rows) if rows else ["(no arm finished)"]
     lines += (
@@ -216,6 +233,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-arm-lifting", action="store_true", help="leave out the real arm-lifting recording"
     )
+    parser.add_argument(
+        "--calibrate",
+        choices=("config", "replay"),
+        default="config",
+        help="stage 2 fits the arm config's calibration throws (the first to each distance; default) "
+        "or only the replayed throw, as in the paper",
+    )
+    parser.add_argument(
+        "--validate-stages",
+        default="parameters,coefficients",
+        help="stages scored on the validation throws, comma-separated ('' for none; default both)",
+    )
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     rows: list[dict] = []
@@ -223,7 +252,11 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         # the real recording first: it is the longest, and a run cut short keeps it
         jobs = {} if args.no_arm_lifting else {pool.submit(run_arm_lifting): None}
-        jobs |= {pool.submit(run_arm, args.seed, i, args.keep or None): i for i in range(args.count)}
+        stages = tuple(s for s in args.validate_stages.split(",") if s)
+        jobs |= {
+            pool.submit(run_arm, args.seed, i, args.keep or None, args.calibrate, stages): i
+            for i in range(args.count)
+        }
         for f in as_completed(jobs):
             if jobs[f] is None:
                 lifting = f.result()

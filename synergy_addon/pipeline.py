@@ -109,6 +109,10 @@ class PipelineResult:
     # DoF -> {damping N m s/rad, stiffness N m/rad, spring_angle rad}: the passive joints
     joint_parameters: dict[str, dict[str, float]] = field(default_factory=dict)
     initial_joint_parameters: dict[str, dict[str, float]] = field(default_factory=dict)
+    # activation dynamics between W C(t) and the muscles (eq. 6): time constants, s;
+    # empty where the character has none ([solve] activation_dynamics = false)
+    activation: dict[str, float] = field(default_factory=dict)
+    initial_activation: dict[str, float] = field(default_factory=dict)
     # stage -> {status, message, evaluations, seconds, cost_before, cost, iterations}
     stage_status: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -299,7 +303,8 @@ class _Throws:
 
             check_simulation_budget(stop - start, self.config.solve.timestep_s, path=self.config.source)
             sim = Simulator(self.character, shifted, timestep=self.config.solve.timestep_s,
-                            start_s=start - off, stop_s=stop - off)  # fmt: skip
+                            start_s=start - off, stop_s=stop - off,
+                            activation_dynamics=self.config.solve.activation_dynamics)  # fmt: skip
             n_ctrl = len(sim.control_time_s(self.trials.rate_hz))
             c = _fit_length(self.trials.coefficients_of_trial(C, i), n_ctrl)
             if self.muscles is not None and C_all is None:
@@ -315,30 +320,36 @@ class _Throws:
                 trial.sim.set_muscles(muscles)
 
 
+# Keyword of optimise_parameters / optimise_coefficients -> its field of ``[solve]`` (SolverConfig).
+PARAMETER_OPTIONS = {
+    "mode": "parameter_mode",
+    "max_evaluations": "parameter_evaluations",
+    "max_iterations": "parameter_iterations",
+    "starts": "parameter_starts",
+    "restarts": "parameter_restarts",
+    "design": "parameter_design",
+    "passive": "passive_joints",
+    "ftol": "parameter_ftol",
+    "search_timestep_s": "search_timestep_s",
+    "max_torque_ratio": "max_torque_ratio",
+}
+COEFFICIENT_OPTIONS = {
+    "method": "coefficient_method",
+    "knot_spacing_s": "knot_spacing_s",
+    "regularisation": "regularisation",
+    "max_iterations": "coefficient_iterations",
+    "ftol": "coefficient_ftol",
+    "lookahead_s": "lookahead_s",
+    "tau_act": "tau_act_s",
+    "tau_ne": "tau_ne_s",
+    "search_timestep_s": "search_timestep_s",
+}
+
+
 def stage_options(v: SolverConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Keyword arguments of :func:`optimise_parameters` and :func:`optimise_coefficients` from ``[solve]``."""
-    parameters = dict(
-        mode=v.parameter_mode,
-        max_evaluations=v.parameter_evaluations,
-        max_iterations=v.parameter_iterations,
-        starts=v.parameter_starts,
-        design=v.parameter_design,
-        passive=v.passive_joints,
-        ftol=v.parameter_ftol,
-        search_timestep_s=v.search_timestep_s,
-        max_torque_ratio=v.max_torque_ratio,
-    )
-    coefficients = dict(
-        method=v.coefficient_method,
-        knot_spacing_s=v.knot_spacing_s,
-        regularisation=v.regularisation,
-        max_iterations=v.coefficient_iterations,
-        ftol=v.coefficient_ftol,
-        lookahead_s=v.lookahead_s,
-        tau_act=v.tau_act_s,
-        tau_ne=v.tau_ne_s,
-        search_timestep_s=v.search_timestep_s,
-    )
+    parameters = {key: getattr(v, field) for key, field in PARAMETER_OPTIONS.items()}
+    coefficients = {key: getattr(v, field) for key, field in COEFFICIENT_OPTIONS.items()}
     return parameters, coefficients
 
 
@@ -394,7 +405,9 @@ def _coefficient_stage(config: SolveConfig, replay, W: np.ndarray, steps: _Steps
     return fitted
 
 
-def _validate(config: SolveConfig, throws: _Throws, W: np.ndarray, stages: dict, steps: _Steps, notes: list[str]):
+def _validate(
+    config: SolveConfig, throws: _Throws, W: np.ndarray, stages: dict, steps: _Steps, notes: list[str]
+):
     """r^2 per stage, DoF and validation throw (recorded C(t) after stage 2, re-optimised after stage 3)."""
     from .adaptation.coefficients import optimise_coefficients
     from .adaptation.objectives import r2_of
@@ -431,7 +444,10 @@ def _validate(config: SolveConfig, throws: _Throws, W: np.ndarray, stages: dict,
 def _stage_notes(fit) -> list[str]:
     """Sentences about an optimiser's outcome (status, simulations, cost)."""
     status = fit.status.value if fit.status is not None else "done"
-    return [f"{status}: {fit.message}", f"{fit.n_evaluations} simulations, cost {fit.cost_before:.4g} -> {fit.cost:.4g}"]
+    return [
+        f"{status}: {fit.message}",
+        f"{fit.n_evaluations} simulations, cost {fit.cost_before:.4g} -> {fit.cost:.4g}",
+    ]
 
 
 def run_pipeline(
@@ -457,10 +473,16 @@ def run_pipeline(
         raw = _timed(steps, "raw", lambda: _raw_stage(config, replay, chosen.W, steps, notes))
         stages.update({"raw": raw} if raw is not None else {})
     if "parameters" in wanted:
-        stages["parameters"] = _timed(steps, "parameters", lambda: _parameter_stage(config, throws, replay, chosen.W, steps))
+        stages["parameters"] = _timed(
+            steps, "parameters", lambda: _parameter_stage(config, throws, replay, chosen.W, steps)
+        )
     if "coefficients" in wanted:
-        stages["coefficients"] = _timed(steps, "coefficients", lambda: _coefficient_stage(config, replay, chosen.W, steps))
-    validation, labels = _timed(steps, "validation", lambda: _validate(config, throws, chosen.W, stages, steps, notes))
+        stages["coefficients"] = _timed(
+            steps, "coefficients", lambda: _coefficient_stage(config, replay, chosen.W, steps)
+        )
+    validation, labels = _timed(
+        steps, "validation", lambda: _validate(config, throws, chosen.W, stages, steps, notes)
+    )
     comparisons = _comparisons(config, throws, ex["trials"], steps)
     steps.timings["total"] = time.perf_counter() - t_start
     steps.part("metrics")(1.0, "done")
@@ -484,7 +506,9 @@ def _comparisons(config: SolveConfig, throws: _Throws, trials, steps: _Steps) ->
         bar = subrange(steps.part("metrics"), k / len(config.synergies.compare_n),
                        (k + 1) / len(config.synergies.compare_n))  # fmt: skip
         t = time.perf_counter()
-        out[n_other] = _compare(n_other, config, throws, trials, _named(bar, f"{n_other}-synergy model"), steps.cancel)
+        out[n_other] = _compare(
+            n_other, config, throws, trials, _named(bar, f"{n_other}-synergy model"), steps.cancel
+        )
         steps.timings[f"compare_{n_other}"] = time.perf_counter() - t
     return out
 
@@ -518,7 +542,9 @@ def _compare(n: int, config: SolveConfig, throws: _Throws, trials, progress, can
     return out
 
 
-def _result(config, inputs, ex, throws, replay, stages, validation, labels, comparisons, steps, notes) -> PipelineResult:
+def _result(
+    config, inputs, ex, throws, replay, stages, validation, labels, comparisons, steps, notes
+) -> PipelineResult:
     """Gather everything into a :class:`PipelineResult`."""
     chosen, trials, sim = ex["chosen"], ex["trials"], replay.sim
     muscles = inputs.muscles
@@ -542,6 +568,8 @@ def _result(config, inputs, ex, throws, replay, stages, validation, labels, comp
         notes=notes, r2_validation=validation, validation_labels=labels,
         calibration_labels=[throws.label(i) for i in calibrate], joint_parameters=final.passive_table(),
         initial_joint_parameters=muscles.passive_table(),
+        activation=final.activation_table() if config.solve.activation_dynamics else {},
+        initial_activation=muscles.activation_table() if config.solve.activation_dynamics else {},
         stage_status={name: s.status_dict() for name, s in stages.items() if s.status is not None},
     )  # fmt: skip
 

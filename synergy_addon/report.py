@@ -120,6 +120,13 @@ def results_dict(result) -> dict[str, Any]:
                 }
                 for d, values in result.joint_parameters.items()
             },
+            "activation_dynamics": {
+                **{k: float(v) for k, v in result.activation.items()},
+                "initial": {k: float(v) for k, v in result.initial_activation.items()},
+                "model": "eq. 6 (first order, activation and deactivation) between W C(t) and the muscles",
+            }
+            if result.activation
+            else None,
             "cross_correlation": xc,
             "comparisons": result.comparisons,
             "notes": result.notes,
@@ -386,7 +393,9 @@ def write_results(
     overwrite = result.config.output.overwrite if overwrite is None else overwrite
     plots = result.config.output.plots if plots is None else plots
     # files this tool wrote there before are replaced; any other file is left alone (outputs.OutputFolder)
-    with OutputFolder(out_dir, existing="replace" if overwrite else "refuse", need_bytes=RESULT_BYTES) as folder:
+    with OutputFolder(
+        out_dir, existing="replace" if overwrite else "refuse", need_bytes=RESULT_BYTES
+    ) as folder:
         tmp = folder.tmp
         payload = results_dict(result)
         payload["files"] = []

@@ -131,14 +131,28 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
     assert img.shape[:2] == (240, 320)
     right_px = _around(img, shot["arm_pixels_front"])
     left_px = _around(img, shot["left_arm_pixels_front"])
-    # the right arm is coloured by its muscles (purple to yellow), much of it warm; the left arm stays grey
+    # the right arm is coloured by its muscles (purple to yellow); the left arm stays grey
     assert _coloured(right_px).mean() > 0.5, (
         f"{_coloured(right_px).mean():.2f} of the right-arm pixels are coloured"
     )
-    assert _warm(right_px).mean() > 0.1, f"{_warm(right_px).mean():.2f} of the right-arm pixels are warm"
     assert _coloured(left_px).mean() < 0.05, (
         f"{_coloured(left_px).mean():.2f} of the left-arm pixels are coloured"
     )
+    # The colour follows the activation: much of the right arm is warm on the preview nearest the
+    # peak of the summed activation, and less of it on the one nearest its lowest point.
+    with open(out / "results" / f"activations_{list(results['r2'])[-1]}.csv", newline="") as fh:
+        table = np.array([[float(x) for x in row] for row in list(csv.reader(fh))[1:]])
+    total = table[:, 1:].sum(axis=1)
+
+    def nearest(t_s: float) -> dict:
+        return min(manifest["previews"], key=lambda p: abs(p["time_s"] - t_s))
+
+    def warm_at(p: dict) -> float:
+        return float(_warm(_around(imread(p["file_front"])[..., :3], p["arm_pixels_front"])).mean())
+
+    high, low = nearest(table[np.argmax(total), 0]), nearest(table[np.argmin(total), 0])
+    assert warm_at(high) > 0.1, f"{warm_at(high):.2f} of the right-arm pixels are warm at {high['name']}"
+    assert warm_at(low) < warm_at(high), (low["name"], warm_at(low), high["name"], warm_at(high))
 
     # The saved file, opened WITHOUT the extension, still animates the colours.
     result = run_blender(

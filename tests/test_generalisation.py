@@ -147,9 +147,10 @@ def _solve(path: Path, **solve):
         return run_pipeline(config)
 
 
-# The cheap budget of the end-to-end check, and what it must reach after C(t):
+# The cheap budget of the end-to-end check (about 13 Levenberg-Marquardt iterations of the
+# 29 parameters), and what it must reach after C(t):
 # mean r^2 over the three DoF.
-CHEAP = {"parameter_evaluations": 150, "coefficient_iterations": 6}
+CHEAP = {"parameter_evaluations": 400, "coefficient_iterations": 6}
 END_TO_END_MEAN_R2 = 0.75
 
 
@@ -162,3 +163,48 @@ def test_a_test_arm_solves_through_the_pipeline(written):
     # negative control: a stage-2 budget of 10 simulations does not reach it
     crippled = _solve(path, **{**CHEAP, "parameter_evaluations": 10, "coefficient_iterations": 1})
     assert float(np.mean(list(crippled.r2["coefficients"].values()))) < END_TO_END_MEAN_R2
+
+
+# Stage 2 calibrated on the first throw to each distance (the arm config's
+# `calibrate`) must hold on throws it never saw: the target, median
+# r^2 >= 0.90 per DoF with the recorded C(t). The threshold is the issue's; on
+# the TUNING arms 0 to 7 every median reached 0.957 or more; checked here on a
+# TEST arm.
+VALIDATION_MEDIAN_R2 = 0.90
+VALIDATE = [1, 7, 13]  # the second throw to each distance
+
+
+@pytest.fixture(scope="module")
+def whole_arm(tmp_path_factory) -> Path:
+    arm = reference_arm(TEST_SEED, 0)
+    return write_reference(arm, tmp_path_factory.mktemp("whole") / arm.name)
+
+
+def _validated(path: Path, **solve) -> dict[str, float]:
+    from synergy_addon.config import load_config
+    from synergy_addon.pipeline import run_pipeline
+
+    config = load_config(path)
+    assert config.trials.calibrate == [0, 6, 12], "the generated config calibrates on one throw per distance"
+    config = replace(
+        config,
+        solve=replace(config.solve, stages=["raw", "parameters"], **solve),
+        trials=replace(config.trials, validate=VALIDATE, validate_stages=["parameters"]),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_pipeline(config)
+    assert len(res.validation_labels) == len(VALIDATE)
+    return {d: float(np.median(v)) for d, v in res.r2_validation["parameters"].items()}
+
+
+def test_calibrated_parameters_hold_on_throws_not_fitted(whole_arm):
+    median = _validated(whole_arm)
+    assert min(median.values()) >= VALIDATION_MEDIAN_R2, median
+    # negative controls: the literature parameters (a stage-2 budget of 10 simulations) do not,
+    crippled = _validated(whole_arm, parameter_evaluations=10)
+    assert min(crippled.values()) < VALIDATION_MEDIAN_R2, crippled
+    # and without its restarts from the design this arm's fit stays in a local minimum
+    # (shoulder r^2 0.75 on the calibration throws)
+    one_run = _validated(whole_arm, parameter_restarts=0)
+    assert min(one_run.values()) < VALIDATION_MEDIAN_R2, one_run

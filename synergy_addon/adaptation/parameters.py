@@ -54,6 +54,10 @@ OPTIMAL_ANGLE_MARGIN = 0.5  # rad beyond the DoF's range
 MAX_DAMPING = 5.0  # N m s/rad
 MAX_STIFFNESS = 20.0  # N m/rad
 STIFFNESS_UNIT = 10.0  # the stiffness variable is in units of 10 N m/rad (x_scale near 1)
+# Restarts: while the worst DoF's r^2 on the calibration throws stays below this, up to
+# ``restarts`` more runs start from the best points of the Sobol design.
+RESTART_BELOW_R2 = 0.95
+TAU_RANGE_S = (0.005, 0.150)  # activation and deactivation time constants (log-scaled variables)
 
 
 class ParameterSpace:
@@ -61,19 +65,25 @@ class ParameterSpace:
 
     Layout: log torque ratio, log moment-arm ratio and optimal angle (rad) per
     muscle, then damping (N m s/rad), stiffness / 10 (N m/rad) and spring
-    angle (rad) per DoF (only with ``passive``).
+    angle (rad) per DoF (only with ``passive``), then the log activation and
+    deactivation time constants (s) shared by the muscles (only with ``activation``).
     """
 
     def __init__(self, muscles: MuscleSet, ranges: dict[str, tuple[float, float]], *,
-                 max_torque_ratio: float = 4.0, passive: bool = True) -> None:  # fmt: skip
-        self.muscles, self.dofs, self.passive = muscles, list(muscles.dofs), passive
+                 max_torque_ratio: float = 4.0, passive: bool = True, activation: bool = False) -> None:  # fmt: skip
+        self.muscles, self.dofs, self.passive, self.activation = (
+            muscles,
+            list(muscles.dofs),
+            passive,
+            activation,
+        )
         self.r0 = muscles.array("moment_arm")
         if np.any(self.r0 == 0):
             raise InputError("every muscle needs a non-zero initial moment arm (its sign says its action)")
         self.t0 = np.abs(self.r0) * muscles.array("max_isometric_force")
         self.lo_fibre = muscles.array("optimal_fiber_length")
         self.nm, self.nd = len(muscles.muscles), len(self.dofs)
-        self.n = 3 * self.nm + (3 * self.nd if passive else 0)
+        self.n = 3 * self.nm + (3 * self.nd if passive else 0) + (2 if activation else 0)
         dof_range = np.array([ranges[m.dof] for m in muscles.muscles])
         j_range = np.array([ranges[d] for d in self.dofs])
         ratio = max(max_torque_ratio, 2 * MIN_TORQUE_RATIO)
@@ -87,6 +97,10 @@ class ParameterSpace:
             upper += [np.full(self.nd, MAX_DAMPING), np.full(self.nd, MAX_STIFFNESS / STIFFNESS_UNIT),
                       j_range[:, 1]]  # fmt: skip
             scale += [np.full(self.nd, 0.3), np.full(self.nd, 0.3), np.full(self.nd, 0.3)]
+        if activation:
+            lower.append(np.log(np.full(2, TAU_RANGE_S[0])))
+            upper.append(np.log(np.full(2, TAU_RANGE_S[1])))
+            scale.append(np.full(2, 0.5))
         self.lower, self.upper, self.scale = (
             np.concatenate(lower),
             np.concatenate(upper),
@@ -101,8 +115,10 @@ class ParameterSpace:
         torque = self.t0 * np.exp(x[:nm])
         out = self.muscles.with_parameters(torque / np.abs(r), self.lo_fibre, r, x[2 * nm : 3 * nm])
         if self.passive:
-            p = x[3 * nm :].reshape(3, self.nd)
+            p = x[3 * nm : 3 * nm + 3 * self.nd].reshape(3, self.nd)
             out = out.with_passive(p[0], p[1] * STIFFNESS_UNIT, p[2])
+        if self.activation:
+            out = replace(out, tau_act=float(np.exp(x[-2])), tau_deact=float(np.exp(x[-1])))
         return out
 
     def encode(self, muscles: MuscleSet) -> np.ndarray:
@@ -115,6 +131,8 @@ class ParameterSpace:
             joints = [muscles.joint(d) for d in self.dofs]
             parts += [[j.damping for j in joints], [j.stiffness / STIFFNESS_UNIT for j in joints],
                       [j.spring_angle for j in joints]]  # fmt: skip
+        if self.activation:
+            parts.append(np.log([muscles.tau_act, muscles.tau_deact]))
         return np.clip(np.concatenate([np.asarray(p, dtype=float) for p in parts]), self.lower, self.upper)
 
     def design(self, n_points: int) -> np.ndarray:
@@ -147,7 +165,7 @@ def _residual_function(space: ParameterSpace, trials: list[Trial], activations: 
         sets = [space.decode(col) for col in x.T]
         parts, ok, failures = [], np.ones(x.shape[1], dtype=bool), [""] * x.shape[1]
         for trial, a in zip(trials, activations):
-            res = trial.sim.run_batch(a, models=trial.sim.models_for(sets), rate_hz=trial.rate_hz)
+            res = trial.sim.run_batch(a, muscle_sets=sets, rate_hz=trial.rate_hz)
             parts.append(tracking_residuals(trial, res.q, res.stable) * weight)
             for k in np.flatnonzero(~res.stable):
                 if ok[k]:
@@ -174,8 +192,54 @@ def _starts(space: ParameterSpace, residual, x0: np.ndarray, starts: int, design
     return ([x0] if x0_stable else []) + [points[k] for k in order[:wanted]]
 
 
+def _worst_r2(trials: list[Trial], w, cs, muscles: MuscleSet) -> float:
+    """The lowest r^2 over the DoF, each DoF's mean over the throws (-inf where one blew up)."""
+    total = 0.0
+    for trial, c in zip(trials, cs):
+        res = trial.sim.run_batch((w @ c)[None], muscle_sets=[muscles], rate_hz=trial.rate_hz)
+        if not res.stable[0]:
+            return -np.inf
+        total = total + costs(res.q, trial.target, per_dof=True)[0]
+    return float(1.0 - np.max(total / len(trials)))
+
+
+def _ranked_design(space: ParameterSpace, residual, design: int) -> list[np.ndarray]:
+    """The stable points of the Sobol design, best first (one batched evaluation)."""
+    points = space.design(max(design, 1))
+    r, ok, _ = residual(points.T)
+    cost = np.where(ok, np.sum(r**2, axis=0), np.inf)
+    return [points[k] for k in np.argsort(cost) if np.isfinite(cost[k])]
+
+
+def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, used: int, *, restarts: int,
+              design: int, max_evaluations: int, max_iterations: int, ftol: float, cancel,
+              skip: int = 0) -> tuple[Outcome, int]:  # fmt: skip
+    """Further Levenberg-Marquardt runs, each with half the budget, from the best points of the
+    Sobol design (after the ``skip`` already used), while some DoF stays below ``RESTART_BELOW_R2``
+    (a local minimum: several starts where the landscape needs them); the best is kept."""
+    worst = _worst_r2(trials, w, cs, space.decode(best.x))
+    if restarts <= 0 or worst >= RESTART_BELOW_R2:
+        return best, used
+    points = _ranked_design(space, residual, design)[skip : skip + restarts]
+    used += max(design, 1)
+    for k, x_start in enumerate(points, 1):
+        out = least_squares(residual, x_start, space.lower, space.upper, max_iterations=max_iterations,
+                            max_evaluations=max(max_evaluations // 2, 2), ftol=ftol, x_scale=space.scale,
+                            cancel=cancel)  # fmt: skip
+        used += out.evaluations
+        if out.cost < best.cost:
+            best = replace(out, start_cost=best.start_cost, log=best.log + out.log,
+                           message=f"{out.message} (restart {k} of {len(points)} from the design: the worst "
+                                   f"DoF was below r2 {RESTART_BELOW_R2:g})")  # fmt: skip
+            worst = _worst_r2(trials, w, cs, space.decode(best.x))
+        if worst >= RESTART_BELOW_R2:
+            break
+    return best, used
+
+
 def _fit(trials: list[Trial], w, cs, space: ParameterSpace, *, starts: int, design: int,
-         max_evaluations: int, max_iterations: int, ftol: float, cancel, progress) -> Outcome:  # fmt: skip
+         max_evaluations: int, max_iterations: int, ftol: float, cancel, progress,
+         restarts: int = 0) -> Outcome:  # fmt: skip
     """Levenberg-Marquardt from each start (the budget shared), the best kept.
 
     A literature start that blows up is replaced by the best stable points of the design.
@@ -197,6 +261,9 @@ def _fit(trials: list[Trial], w, cs, space: ParameterSpace, *, starts: int, desi
     if best is None:
         return Outcome(x0, np.inf, Status.DIVERGED, f"diverged: the start and every design point blew up "
                        f"(first: {failure0[0]})", used)  # fmt: skip
+    best, used = _restarts(trials, w, cs, space, residual, best, used, restarts=restarts, design=design,
+                           max_evaluations=max_evaluations, max_iterations=max_iterations, ftol=ftol,
+                           cancel=cancel, skip=len(candidates) - 1)  # fmt: skip
     if not ok0[0]:
         best.message += f" (the literature start blew up: {failure0[0]}; started from the design instead)"
     best.evaluations = used
@@ -220,9 +287,7 @@ def _fine_cost(trials: list[Trial], w, cs, muscles: MuscleSet) -> tuple[float, s
     """Mean cost over the throws at their own step, and the first failure ('' if none)."""
     total = 0.0
     for trial, c in zip(trials, cs):
-        res = trial.sim.run_batch(
-            (w @ c)[None], models=trial.sim.models_for([muscles]), rate_hz=trial.rate_hz
-        )
+        res = trial.sim.run_batch((w @ c)[None], muscle_sets=[muscles], rate_hz=trial.rate_hz)
         if not res.stable[0]:
             return np.inf, f"throw '{trial.label}': {res.failure[0]}"
         total += float(costs(res.q, trial.target)[0])
@@ -246,7 +311,12 @@ def _per_dof(
             sub_trials[0].sim.muscles, _ranges(trials[0].sim), max_torque_ratio=ratio, passive=False
         )
         fit = _fit(
-            sub_trials, w[rows], cs, space, progress=lambda f, k=k: progress((k + f) / len(dofs)), **options
+            sub_trials,
+            w[rows],
+            cs,
+            space,
+            progress=lambda f, k=k: progress((k + f) / len(dofs)),
+            **{**options, "restarts": 0},  # the paper's procedure: one run per DoF
         )
         for j, i in enumerate(rows):
             out[i] = space.decode(fit.x).muscles[j]
@@ -270,7 +340,9 @@ def optimise_parameters(
     max_iterations: int = 40,
     starts: int = 1,
     design: int = 32,
+    restarts: int = 2,
     passive: bool = True,
+    activation: bool = True,
     ftol: float = 1e-3,
     search_timestep_s: float | None = 0.002,
     max_torque_ratio: float = 4.0,
@@ -290,7 +362,12 @@ def optimise_parameters(
         max_iterations: Levenberg-Marquardt iterations per start.
         starts: Levenberg-Marquardt runs: from the literature values and from
             the best ``starts - 1`` of ``design`` Sobol points.
+        restarts: at most this many further runs (half the budget each, from the best
+            points of the design) while the worst DoF's r^2 on the calibration throws
+            stays below ``RESTART_BELOW_R2``.
         passive: calibrate the joints' damping, stiffness and spring angle too.
+        activation: calibrate the activation and deactivation time constants too
+            (only where ``sim`` has activation dynamics).
         ftol: converged when the cost fell by less than this fraction over 2 iterations.
         search_timestep_s: step of the search (None: ``sim``'s own).
         max_torque_ratio: upper bound of each muscle's peak torque, times its initial value.
@@ -308,11 +385,12 @@ def optimise_parameters(
     initial = sim.muscles
     cost0, failure0 = _fine_cost(trials, w, cs, initial)
     coarse = _coarse_trials(trials, search_timestep_s)
-    options = dict(starts=starts, design=design, max_evaluations=max_evaluations,
+    options = dict(starts=starts, design=design, restarts=restarts, max_evaluations=max_evaluations,
                    max_iterations=max_iterations, ftol=ftol, cancel=cancel)  # fmt: skip
     report = lambda f: progress(0.95 * f, stage)  # noqa: E731
     if mode == "joint":
-        space = ParameterSpace(initial, _ranges(sim), max_torque_ratio=max_torque_ratio, passive=passive)
+        space = ParameterSpace(initial, _ranges(sim), max_torque_ratio=max_torque_ratio, passive=passive,
+                               activation=activation and sim.activation_dynamics)  # fmt: skip
         outcome = _fit(coarse, w, cs, space, progress=report, **options)
         fitted = space.decode(outcome.x) if outcome.status is not Status.DIVERGED else initial
     else:
@@ -361,6 +439,6 @@ def _judge(stage: str, trials, w, cs, fitted: MuscleSet, initial: MuscleSet, cos
 def _r2_start(sim: Simulator, w, c, rate_hz, initial: MuscleSet, failure: str) -> dict[str, float]:
     from .objectives import r2_of
 
-    res = sim.run_batch((w @ c)[None], models=sim.models_for([initial]), rate_hz=rate_hz)
+    res = sim.run_batch((w @ c)[None], muscle_sets=[initial], rate_hz=rate_hz)
     trial = Trial(sim, c, rate_hz)
     return r2_of(trial, res.q[0] if res.stable[0] else None)

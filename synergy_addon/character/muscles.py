@@ -237,6 +237,10 @@ class MuscleSet:
             out[d] = {"damping": p.damping, "stiffness": p.stiffness, "spring_angle": p.spring_angle}
         return out
 
+    def activation_table(self) -> dict[str, float]:
+        """The activation dynamics' time constants (s): excitation, activation, deactivation."""
+        return {"tau_ne_s": self.tau_ne, "tau_act_s": self.tau_act, "tau_deact_s": self.tau_deact}
+
     def with_passive(
         self,
         damping: Sequence[float],
@@ -437,28 +441,46 @@ def activation_dynamics(
             (held constant over each step).
         dt: time step, seconds.
         tau_ne, tau_act, tau_deact: time constants, seconds (tau_ne = 0 skips
-            the excitation stage).
+            the excitation stage); ``tau_act`` and ``tau_deact`` may be arrays
+            that broadcast to ``excitation.shape[:-1]`` (one per rollout of a batch).
         initial: e(0) = a(0); defaults to u(0) (a steady start).
 
     Each step integrates the linear stages exactly over ``dt`` with the time
     constant chosen from the sign of e - a at the step's start.
     """
     u = np.asarray(excitation, dtype=float)
-    if dt <= 0 or min(tau_act, tau_deact) <= 0 or tau_ne < 0:
+    tau_act, tau_deact = np.asarray(tau_act, dtype=float), np.asarray(tau_deact, dtype=float)
+    if dt <= 0 or min(tau_act.min(), tau_deact.min()) <= 0 or tau_ne < 0:
         raise InputError(f"time step and activation time constants must be positive (dt = {dt!r} s)")
-    n = u.shape[-1]
-    e = np.array(u[..., 0] if initial is None else np.broadcast_to(initial, u.shape[:-1]), dtype=float)
-    a = e.copy()
-    out = np.empty_like(u)
-    ke = 0.0 if tau_ne == 0 else np.exp(-dt / tau_ne)
-    ka, kd = np.exp(-dt / tau_act), np.exp(-dt / tau_deact)
-    for h in range(n):
-        out[..., h] = a
-        if tau_ne == 0:
-            e = u[..., h]  # no excitation stage: e follows u at once
-        e_next = u[..., h] + (e - u[..., h]) * ke
-        k = np.where(e >= a, ka, kd)
+    lead = u.shape[:-1]
+    e0 = np.array(u[..., 0] if initial is None else np.broadcast_to(initial, lead), dtype=float)
+    # Time-major rows (contiguous per step); the excitation stage is linear and runs first.
+    ut = np.moveaxis(u, -1, 0).reshape(u.shape[-1], -1)
+    e_start, e_mid = _excitation(ut, e0.reshape(-1), dt, tau_ne)
+    ka = np.broadcast_to(np.exp(-dt / tau_act), lead).reshape(-1)
+    kd = np.broadcast_to(np.exp(-dt / tau_deact), lead).reshape(-1)
+    a = e0.reshape(-1).copy()
+    out = np.empty_like(ut)
+    k, tmp = np.empty_like(a), np.empty_like(a)
+    for h in range(len(ut)):
+        out[h] = a
+        np.copyto(k, kd)
+        np.copyto(k, ka, where=e_start[h] >= a)
         # e moves within the step; its mean over the step drives a (second-order accurate).
-        a = 0.5 * (e + e_next) + (a - 0.5 * (e + e_next)) * k
-        e = e_next
-    return out
+        np.subtract(a, e_mid[h], out=tmp)
+        tmp *= k
+        np.add(e_mid[h], tmp, out=a)
+    return np.moveaxis(out.reshape(u.shape[-1], *lead), 0, -1)
+
+
+def _excitation(ut: np.ndarray, e0: np.ndarray, dt: float, tau_ne: float) -> tuple[np.ndarray, np.ndarray]:
+    """Excitation e at each step's start and its mean over the step, time-major ``(T, N)``."""
+    if tau_ne == 0:
+        return ut, ut  # no excitation stage: e follows u at once
+    from scipy.signal import lfilter
+
+    ke = np.exp(-dt / tau_ne)
+    # e[h+1] = ke e[h] + (1 - ke) u[h], from e[0] = e0
+    nxt = lfilter([1.0 - ke], [1.0, -ke], ut, axis=0, zi=(ke * e0)[None])[0]
+    start = np.concatenate([e0[None], nxt[:-1]], axis=0)
+    return start, 0.5 * (start + nxt)

@@ -53,7 +53,8 @@ from .mjcf import (
     actuator_names,
     apply_muscle_parameters,
     build_mjcf,
-    compile_model,
+    build_spec,
+    compile_spec,
     default_drive_gains,
     driven_dofs,
 )
@@ -65,6 +66,29 @@ TRACKING_LIMIT_M = 0.05
 # MuJoCo warnings (mjtWarning indices) that mean the integration went wrong;
 # MuJoCo then resets the state, which the tracking check also catches.
 _WARNING_NAMES = {3: "bad qpos", 4: "bad qvel", 5: "bad qacc (MuJoCo reset the simulation)"}
+
+
+def default_threads() -> int:
+    """Rollout threads when none are given: ``SYNERGY_THREADS`` if set, else up to 2 of the usable cores.
+
+    The usable cores are this process's CPU affinity where the platform has
+    one (a batch worker, a SLURM job or ``taskset`` may be given fewer than
+    the machine has). The results do not depend on the thread count.
+    """
+    text = os.environ.get("SYNERGY_THREADS", "").strip()
+    if text:
+        try:
+            return max(1, int(text))
+        except ValueError:
+            raise InputError(
+                f"SYNERGY_THREADS='{text}' is not a whole number; set it to the rollout threads, e.g. 1",
+                field="SYNERGY_THREADS",
+            ) from None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
 
 
 @dataclass(frozen=True)
@@ -194,7 +218,8 @@ class Simulator:
         activation_dynamics: pass the activations through eq. 6 (the inputs
             are then excitations).
         drive_frequency: natural frequency of the drive PD loops, rad/s.
-        nthread: rollout threads (default: up to 2).
+        nthread: rollout threads (default: ``default_threads()``: SYNERGY_THREADS, else up
+            to 2 of the usable cores; results do not depend on it).
     """
 
     def __init__(
@@ -232,7 +257,7 @@ class Simulator:
         self.dof_names = self.skeleton.dof_names
         self.timestep = float(timestep)
         self.activation_dynamics = activation_dynamics
-        self.nthread = nthread or max(1, min(2, os.cpu_count() or 1))
+        self.nthread = nthread or default_threads()
 
         for d in self.muscle_dofs:
             if d not in motion.names:
@@ -288,10 +313,8 @@ class Simulator:
         self.target = qd[self._muscle_rows]
 
         self.drive_gains = default_drive_gains(self.skeleton, self.muscles, drive_frequency)
-        self.xml = build_mjcf(
-            self.skeleton, self.muscles, timestep=self.timestep, drive_gains=self.drive_gains
-        )
-        self.model = compile_model(self.xml)
+        spec = build_spec(self.skeleton, self.muscles, timestep=self.timestep, drive_gains=self.drive_gains)
+        self.model = compile_spec(spec)
         self.actuator_names = actuator_names(self.skeleton, self.muscles)
         self._driven = driven_dofs(self.skeleton, self.muscles)
         self._driven_rows = np.array([self.dof_names.index(d) for d in self._driven], dtype=int)
@@ -390,9 +413,16 @@ class Simulator:
 
     # ---- running --------------------------------------------------------------------------
 
-    def muscle_controls(self, activations: np.ndarray, rate_hz: float | None = None) -> np.ndarray:
+    def muscle_controls(
+        self,
+        activations: np.ndarray,
+        rate_hz: float | None = None,
+        muscle_sets: list[MuscleSet] | None = None,
+    ) -> np.ndarray:
         """Per-step muscle controls ``(..., n_muscles, n_steps)`` from activations at ``rate_hz``
-        (None: already one column per step)."""
+        (None: already one column per step). With activation dynamics, each rollout of a batch
+        ``(B, n_muscles, n)`` takes the time constants of its own ``muscle_sets[b]`` (default: the
+        simulator's muscles)."""
         a = np.asarray(activations, dtype=float)
         if a.shape[-2] != len(self.muscles.muscles):
             raise InputError(
@@ -408,9 +438,24 @@ class Simulator:
             )
         steps = np.clip(steps[..., : self.n_steps], 0.0, 1.0)
         if self.activation_dynamics:
-            ms = self.muscles
-            steps = activation_dynamics(steps, self.timestep, ms.tau_ne, ms.tau_act, ms.tau_deact)
+            steps = self._activation(steps, muscle_sets)
         return steps
+
+    def _activation(self, steps: np.ndarray, muscle_sets: list[MuscleSet] | None) -> np.ndarray:
+        """Eq. 6 on per-step excitations; a batch whose rows are one excitation (a parameter
+        search) is filtered once per distinct pair of time constants."""
+        ms = self.muscles
+        if muscle_sets is None:
+            return activation_dynamics(steps, self.timestep, ms.tau_ne, ms.tau_act, ms.tau_deact)
+        taus = np.array([(m.tau_act, m.tau_deact) for m in muscle_sets], dtype=float)
+        shared = steps.ndim == 3 and (steps.strides[0] == 0 or np.array_equal(steps[:1], steps[-1:]))
+        if shared and np.all(steps[0] == steps):
+            unique, inverse = np.unique(taus, axis=0, return_inverse=True)
+            one = np.broadcast_to(steps[0], (len(unique), *steps.shape[1:]))
+            return activation_dynamics(one, self.timestep, ms.tau_ne, unique[:, :1], unique[:, 1:])[
+                inverse.ravel()
+            ]
+        return activation_dynamics(steps, self.timestep, ms.tau_ne, taus[:, :1], taus[:, 1:])
 
     def _rollout_obj(self):
         from mujoco import rollout
@@ -559,7 +604,13 @@ class Simulator:
             )
         return w @ c
 
-    def run_batch(self, activations: np.ndarray, models=None, rate_hz: float | None = None) -> BatchResult:
+    def run_batch(
+        self,
+        activations: np.ndarray,
+        models=None,
+        rate_hz: float | None = None,
+        muscle_sets: list[MuscleSet] | None = None,
+    ) -> BatchResult:
         """Many rollouts at once (C threads).
 
         Args:
@@ -567,12 +618,16 @@ class Simulator:
                 shared by all models).
             models: None (the current model) or a list of B models from
                 :meth:`models_for`.
+            muscle_sets: B parameter sets, one per rollout (their models are
+                made here, and their activation time constants used).
         """
         a = np.asarray(activations, dtype=float)
+        if muscle_sets is not None:
+            models = self.models_for(muscle_sets)
         b = len(models) if models is not None else a.shape[0]
         if a.ndim == 2:
             a = np.broadcast_to(a, (b, *a.shape))
-        steps = self.muscle_controls(a, rate_hz)
+        steps = self.muscle_controls(a, rate_hz, muscle_sets)
         states, _ = self._roll(self.model if models is None else list(models), np.ascontiguousarray(steps))
         qpos = states[:, :, 1 : 1 + self.model.nq]
         stable = np.ones(b, dtype=bool)

@@ -90,7 +90,8 @@ class ThrowMotion:
 class ThrowCharacter:
     """A calibrated character and its recorded throws (see the module docstring)."""
 
-    def __init__(self, config, W, rate_hz, throws, parameters, reference_xml: str = "", ball=None):
+    def __init__(self, config, W, rate_hz, throws, parameters, reference_xml: str = "", ball=None,
+                 activation: dict | None = None):  # fmt: skip
         from ..character.muscles import muscles_for
         from ..character.skeleton import build_skeleton
         from ..pipeline import read_pipeline_motion
@@ -106,6 +107,15 @@ class ThrowCharacter:
         self.muscles = base.with_parameters(
             *[[parameters[m][k] for m in names] for k in ("F_o", "l_mr", "r", "qr")]
         )
+        # the solve's calibrated activation dynamics (time constants, s); None or {}: none
+        self.activation = {k: float(v) for k, v in (activation or {}).items() if k.endswith("_s")}
+        if self.activation:
+            self.muscles = replace(
+                self.muscles,
+                tau_ne=self.activation.get("tau_ne_s", self.muscles.tau_ne),
+                tau_act=self.activation["tau_act_s"],
+                tau_deact=self.activation["tau_deact_s"],
+            )
         self.reference_xml = reference_xml
         motion = read_pipeline_motion(config, self.skeleton)
         # recording time (the EMG's), as the pipeline's simulator uses
@@ -120,9 +130,8 @@ class ThrowCharacter:
         throws = _recorded_throws(
             result.config, result.C_all, result.trial_boundaries, result.trial_labels, result.envelope_rate_hz
         )
-        return cls(
-            result.config, result.W, result.envelope_rate_hz, throws, result.parameters, result.mjcf, ball
-        )
+        return cls(result.config, result.W, result.envelope_rate_hz, throws, result.parameters, result.mjcf,
+                   ball, activation=getattr(result, "activation", None))  # fmt: skip
 
     @classmethod
     def from_folder(cls, folder: str | os.PathLike, ball: BallSpec | None = None) -> ThrowCharacter:
@@ -162,7 +171,8 @@ class ThrowCharacter:
         )
         model = folder / "model.xml"
         xml = model.read_text(encoding="utf-8") if model.is_file() else ""
-        return cls(config, np.asarray(syn["W"]), trials["envelope_rate_hz"], throws, params, xml, ball)
+        return cls(config, np.asarray(syn["W"]), trials["envelope_rate_hz"], throws, params, xml, ball,
+                   activation=res.get("activation_dynamics"))  # fmt: skip
 
     # ---- queries --------------------------------------------------------------------------
 
@@ -263,7 +273,7 @@ class ThrowScene:
             timestep=cfg.solve.timestep_s,
             start_s=max(a, float(t_motion[0])),
             stop_s=min(b, float(t_motion[-1])),
-            activation_dynamics=False,
+            activation_dynamics=bool(character.activation),
         )
         sim = self.sim
         self.rate_hz = character.rate_hz

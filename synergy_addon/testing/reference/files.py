@@ -133,6 +133,10 @@ def _config(arm) -> str:
     names = ", ".join(f'"{th.name}"' for th in arm.throws)
     dofs = "\n".join(f'{d} = "{d}"' for d in DOFS)
     muscles = "\n".join(f'{m} = "{c}"' for m, c in zip(MUSCLES, EMG_CHANNELS))
+    first: dict[float, int] = {}
+    for k, th in enumerate(arm.throws):
+        first.setdefault(th.distance_m, k)
+    calibrate = ", ".join(str(k) for k in sorted(first.values()))
     return f"""# {BANNER.format(name=arm.name)}.
 # {len(arm.throws)} throws (6 each to 2, 4 and 7 m) of a reference arm whose hidden physics are in
 # ground_truth.json; every key not written here takes its default (docs/config.md).
@@ -164,6 +168,8 @@ windows = [
 ]
 names = [{names}]
 replay = 0
+# stage 2 fits one parameter set to the first throw to each distance; every other throw validates it
+calibrate = [{calibrate}]
 
 [solve]
 stages = ["raw", "parameters", "coefficients"]
