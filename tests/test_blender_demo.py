@@ -126,20 +126,10 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
             feet = np.array(p[f"feet_pixels_{view}"])
             assert (feet[:, 0] > 0).all() and (feet[:, 0] < 320).all(), (p["name"], view)
             assert (feet[:, 1] > 0).all() and (feet[:, 1] < 240).all(), (p["name"], view)
-    # Warm colours on the right (throwing) arm at release; the left arm stays grey (front view).
-    img = imread(shot["file_front"])[..., :3]
-    assert img.shape[:2] == (240, 320)
-    right_px = _around(img, shot["arm_pixels_front"])
-    left_px = _around(img, shot["left_arm_pixels_front"])
-    # the right arm is coloured by its muscles (purple to yellow); the left arm stays grey
-    assert _coloured(right_px).mean() > 0.5, (
-        f"{_coloured(right_px).mean():.2f} of the right-arm pixels are coloured"
-    )
-    assert _coloured(left_px).mean() < 0.05, (
-        f"{_coloured(left_px).mean():.2f} of the left-arm pixels are coloured"
-    )
-    # The colour follows the activation: much of the right arm is warm on the preview nearest the
-    # peak of the summed activation, and less of it on the one nearest its lowest point.
+    # The colour follows the activation (front view). On the preview nearest the peak of the
+    # summed activation the right (throwing) arm is coloured by its muscles (purple to yellow),
+    # much of it warm; on the one nearest its lowest point less of it is warm; the left arm
+    # (no muscles) stays grey on both.
     with open(out / "results" / f"activations_{list(results['r2'])[-1]}.csv", newline="") as fh:
         table = np.array([[float(x) for x in row] for row in list(csv.reader(fh))[1:]])
     total = table[:, 1:].sum(axis=1)
@@ -147,12 +137,24 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
     def nearest(t_s: float) -> dict:
         return min(manifest["previews"], key=lambda p: abs(p["time_s"] - t_s))
 
-    def warm_at(p: dict) -> float:
-        return float(_warm(_around(imread(p["file_front"])[..., :3], p["arm_pixels_front"])).mean())
+    def pixels(p: dict, side: str) -> np.ndarray:
+        img = imread(p["file_front"])[..., :3]
+        assert img.shape[:2] == (240, 320)
+        return _around(img, p[f"{side}_pixels_front"])
 
     high, low = nearest(table[np.argmax(total), 0]), nearest(table[np.argmin(total), 0])
-    assert warm_at(high) > 0.1, f"{warm_at(high):.2f} of the right-arm pixels are warm at {high['name']}"
-    assert warm_at(low) < warm_at(high), (low["name"], warm_at(low), high["name"], warm_at(high))
+    right = pixels(high, "arm")
+    assert _coloured(right).mean() > 0.5, (
+        f"{_coloured(right).mean():.2f} of the right-arm pixels are coloured"
+    )
+    assert _warm(right).mean() > 0.1, (
+        f"{_warm(right).mean():.2f} of the right-arm pixels are warm at {high['name']}"
+    )
+    quiet = _warm(pixels(low, "arm")).mean()
+    assert quiet < _warm(right).mean(), (low["name"], quiet, high["name"], _warm(right).mean())
+    for p in (high, low, shot):
+        left = _coloured(pixels(p, "left_arm")).mean()
+        assert left < 0.05, f"{left:.2f} of the left-arm pixels are coloured at {p['name']}"
 
     # The saved file, opened WITHOUT the extension, still animates the colours.
     result = run_blender(
