@@ -67,6 +67,7 @@ def summarise(result, label: str, generate_s: float = 0.0) -> dict:
         else {s: {d: [float(x) for x in v] for d, v in r.items()} for s, r in validation.items()},
         "timings_s": {k: float(v) for k, v in result.timings_s.items()},
         "status": {s: _status(st) for s, st in result.stages.items()},
+        "message": {s: str(getattr(st, "message", "") or "") for s, st in result.stages.items()},
         "generate_s": generate_s,
     }
 

@@ -214,7 +214,7 @@ def _ranked_design(space: ParameterSpace, residual, design: int) -> list[np.ndar
 def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, used: int, *, restarts: int,
               design: int, max_evaluations: int, max_iterations: int, ftol: float, cancel,
               skip: int = 0) -> tuple[Outcome, int]:  # fmt: skip
-    """Further Levenberg-Marquardt runs, each with half the budget, from the best points of the
+    """Further Levenberg-Marquardt runs, each with the full budget, from the best points of the
     Sobol design (after the ``skip`` already used), while some DoF stays below ``RESTART_BELOW_R2``
     (a local minimum: several starts where the landscape needs them); the best is kept."""
     worst = _worst_r2(trials, w, cs, space.decode(best.x))
@@ -224,7 +224,7 @@ def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, use
     used += max(design, 1)
     for k, x_start in enumerate(points, 1):
         out = least_squares(residual, x_start, space.lower, space.upper, max_iterations=max_iterations,
-                            max_evaluations=max(max_evaluations // 2, 2), ftol=ftol, x_scale=space.scale,
+                            max_evaluations=max_evaluations, ftol=ftol, x_scale=space.scale,
                             cancel=cancel)  # fmt: skip
         used += out.evaluations
         if out.cost < best.cost:
@@ -362,7 +362,7 @@ def optimise_parameters(
         max_iterations: Levenberg-Marquardt iterations per start.
         starts: Levenberg-Marquardt runs: from the literature values and from
             the best ``starts - 1`` of ``design`` Sobol points.
-        restarts: at most this many further runs (half the budget each, from the best
+        restarts: at most this many further runs (the full budget each, from the best
             points of the design) while the worst DoF's r^2 on the calibration throws
             stays below ``RESTART_BELOW_R2``.
         passive: calibrate the joints' damping, stiffness and spring angle too.
