@@ -176,20 +176,36 @@ def _residual_function(space: ParameterSpace, trials: list[Trial], activations: 
     return residual
 
 
-def _starts(space: ParameterSpace, residual, x0: np.ndarray, starts: int, design: int, *,
-            x0_stable: bool = True) -> list[np.ndarray]:  # fmt: skip
-    """``x0`` and the best ``starts - 1`` stable points of the design (one batched evaluation).
+class _Design:
+    """The stable points of the unscrambled Sobol design, best first: evaluated in one batched
+    call when first asked for, then shared by the starts and the restarts."""
+
+    def __init__(self, space: ParameterSpace, residual, n_points: int) -> None:
+        self.space, self.residual, self.n_points = space, residual, n_points
+        self._ranked: list[np.ndarray] | None = None
+
+    @property
+    def evaluations(self) -> int:
+        return self.n_points if self._ranked is not None else 0
+
+    def best(self, skip: int, count: int) -> list[np.ndarray]:
+        if count <= 0 or self.n_points <= 0:
+            return []
+        if self._ranked is None:
+            points = self.space.design(self.n_points)
+            r, ok, _ = self.residual(points.T)
+            cost = np.where(ok, np.sum(r**2, axis=0), np.inf)
+            self._ranked = [points[k] for k in np.argsort(cost) if np.isfinite(cost[k])]
+        return self._ranked[skip : skip + count]
+
+
+def _starts(x0: np.ndarray, starts: int, design: _Design, *, x0_stable: bool = True) -> list[np.ndarray]:
+    """``x0`` and the best ``starts - 1`` stable points of the design.
 
     When ``x0`` itself blows up, the best stable design points replace it (at least one).
     """
     wanted = starts - 1 if x0_stable else max(starts, 1)
-    if wanted <= 0 or design <= 0:
-        return [x0] if x0_stable else []
-    points = space.design(design)
-    r, ok, _ = residual(points.T)
-    cost = np.where(ok, np.sum(r**2, axis=0), np.inf)
-    order = [int(k) for k in np.argsort(cost) if np.isfinite(cost[k])]
-    return ([x0] if x0_stable else []) + [points[k] for k in order[:wanted]]
+    return ([x0] if x0_stable else []) + design.best(0, wanted)
 
 
 def _worst_r2(trials: list[Trial], w, cs, muscles: MuscleSet) -> float:
@@ -203,16 +219,8 @@ def _worst_r2(trials: list[Trial], w, cs, muscles: MuscleSet) -> float:
     return float(1.0 - np.max(total / len(trials)))
 
 
-def _ranked_design(space: ParameterSpace, residual, design: int) -> list[np.ndarray]:
-    """The stable points of the Sobol design, best first (one batched evaluation)."""
-    points = space.design(max(design, 1))
-    r, ok, _ = residual(points.T)
-    cost = np.where(ok, np.sum(r**2, axis=0), np.inf)
-    return [points[k] for k in np.argsort(cost) if np.isfinite(cost[k])]
-
-
 def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, used: int, *, restarts: int,
-              design: int, max_evaluations: int, max_iterations: int, ftol: float, cancel,
+              design: _Design, max_evaluations: int, max_iterations: int, ftol: float, cancel,
               skip: int = 0) -> tuple[Outcome, int]:  # fmt: skip
     """Further Levenberg-Marquardt runs, each with the full budget, from the best points of the
     Sobol design (after the ``skip`` already used), while some DoF stays below ``RESTART_BELOW_R2``
@@ -220,8 +228,9 @@ def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, use
     worst = _worst_r2(trials, w, cs, space.decode(best.x))
     if restarts <= 0 or worst >= RESTART_BELOW_R2:
         return best, used
-    points = _ranked_design(space, residual, design)[skip : skip + restarts]
-    used += max(design, 1)
+    before = design.evaluations
+    points = design.best(skip, restarts)
+    used += design.evaluations - before
     for k, x_start in enumerate(points, 1):
         out = least_squares(residual, x_start, space.lower, space.upper, max_iterations=max_iterations,
                             max_evaluations=max_evaluations, ftol=ftol, x_scale=space.scale,
@@ -247,8 +256,9 @@ def _fit(trials: list[Trial], w, cs, space: ParameterSpace, *, starts: int, desi
     residual = _residual_function(space, trials, [w @ c for c in cs])
     x0 = space.encode(space.muscles)
     _, ok0, failure0 = residual(x0[:, None])
-    candidates = _starts(space, residual, x0, starts, design, x0_stable=bool(ok0[0]))
-    used = 1 + (design if candidates and (len(candidates) > 1 or not ok0[0]) else 0)
+    sobol = _Design(space, residual, design)
+    candidates = _starts(x0, starts, sobol, x0_stable=bool(ok0[0]))
+    used = 1 + sobol.evaluations
     best: Outcome | None = None
     for i, x_start in enumerate(candidates):
         share = (max_evaluations - used) // (len(candidates) - i)
@@ -261,9 +271,9 @@ def _fit(trials: list[Trial], w, cs, space: ParameterSpace, *, starts: int, desi
     if best is None:
         return Outcome(x0, np.inf, Status.DIVERGED, f"diverged: the start and every design point blew up "
                        f"(first: {failure0[0]})", used)  # fmt: skip
-    best, used = _restarts(trials, w, cs, space, residual, best, used, restarts=restarts, design=design,
+    best, used = _restarts(trials, w, cs, space, residual, best, used, restarts=restarts, design=sobol,
                            max_evaluations=max_evaluations, max_iterations=max_iterations, ftol=ftol,
-                           cancel=cancel, skip=len(candidates) - 1)  # fmt: skip
+                           cancel=cancel, skip=len(candidates) - int(ok0[0]))  # fmt: skip
     if not ok0[0]:
         best.message += f" (the literature start blew up: {failure0[0]}; started from the design instead)"
     best.evaluations = used

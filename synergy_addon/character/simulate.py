@@ -448,8 +448,7 @@ class Simulator:
         if muscle_sets is None:
             return activation_dynamics(steps, self.timestep, ms.tau_ne, ms.tau_act, ms.tau_deact)
         taus = np.array([(m.tau_act, m.tau_deact) for m in muscle_sets], dtype=float)
-        shared = steps.ndim == 3 and (steps.strides[0] == 0 or np.array_equal(steps[:1], steps[-1:]))
-        if shared and np.all(steps[0] == steps):
+        if steps.ndim == 3 and np.all(steps[:1] == steps):
             unique, inverse = np.unique(taus, axis=0, return_inverse=True)
             one = np.broadcast_to(steps[0], (len(unique), *steps.shape[1:]))
             return activation_dynamics(one, self.timestep, ms.tau_ne, unique[:, :1], unique[:, 1:])[
