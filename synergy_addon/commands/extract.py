@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError, SynergyWarning
 from ..outputs import MANIFEST, OutputFolder, reserve
-from ..progress import CancelToken, ProgressCallback, TerminalProgress, no_progress
+from ..progress import TerminalProgress, no_progress
 from ..recording import Recording
 from ..synergies import extraction
 from ..synergies.emg import ECG_METHODS, NORMALISATIONS, ProcessingSettings, parse_windows
@@ -49,27 +49,20 @@ def extract(
     recording: Recording,
     settings: ProcessingSettings | None = None,
     *,
-    n: int | None = None,
-    threshold: float = extraction.DEFAULT_THRESHOLD,
     restarts: int = DEFAULT_RESTARTS,
+    agree: int = DEFAULT_AGREE,
     seed: int = 0,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
-    windows: list[tuple[float, float]] | None = None,
-    events: tuple[str, str] | None = None,
-    onsets: bool = False,
-    mvc: Recording | None = None,
-    progress: ProgressCallback = no_progress,
-    cancel: CancelToken | None = None,
-    agree: int = DEFAULT_AGREE,
-    input_kind: str = "auto",
+    **kwargs,
 ) -> Extraction:
-    """:func:`synergies.extraction.extract` with the NMF options spelled as on the command line."""
+    """:func:`synergies.extraction.extract` with the NMF options spelled as on the command line.
+
+    The other keywords (``n``, ``threshold``, ``windows``, ``events``, ``onsets``,
+    ``mvc``, ``input_kind``, ``muscles``, ``progress``, ``cancel``) are passed on.
+    """
     options = NmfOptions(restarts=restarts, agree=agree, seed=seed, tol=tol, max_iter=max_iter)
-    return extraction.extract(
-        recording, settings, n=n, threshold=threshold, options=options, windows=windows, events=events,
-        onsets=onsets, mvc=mvc, input_kind=input_kind, progress=progress, cancel=cancel,
-    )  # fmt: skip
+    return extraction.extract(recording, settings, options=options, **kwargs)
 
 
 def _csv(path: Path, header: list[str], time_s: np.ndarray, rows: np.ndarray) -> None:
@@ -252,43 +245,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_numbers(parser, rows) -> None:
+    """One option per row of ``(flag, type, default, metavar, help)``."""
+    for flag, kind, default, metavar, what in rows:
+        parser.add_argument(flag, type=kind, default=default, metavar=metavar, help=what)
+
+
 def _add_nmf_arguments(parser: argparse.ArgumentParser) -> None:
     """--threshold and the NMF options (restarts, agree, seed, tol, max-iter)."""
-    parser.add_argument(
-        "--threshold",
-        type=float,
-        default=0.9,
-        metavar="FRACTION",
-        help="VAF threshold for the suggested N, a fraction (0.9 = 90 %%)",
-    )
-    parser.add_argument(
-        "--restarts",
-        type=int,
-        default=DEFAULT_RESTARTS,
-        metavar="K",
-        help=f"NMF runs at most, the first from NNDSVDa, the others seeded random ({DEFAULT_RESTARTS})",
-    )
-    parser.add_argument(
-        "--agree",
-        type=int,
-        default=DEFAULT_AGREE,
-        metavar="K",
-        help=f"stop the restarts once this many reach the best VAF within 1e-4; 0 runs all ({DEFAULT_AGREE})",
-    )
-    parser.add_argument("--seed", type=int, default=0, metavar="SEED", help="seed of the NMF restarts (0)")
-    parser.add_argument(
-        "--tol",
-        type=float,
-        default=DEFAULT_TOL,
-        help=f"a run stops when one iteration gains less VAF than this ({DEFAULT_TOL:g})",
-    )
-    parser.add_argument(
-        "--max-iter",
-        type=int,
-        default=DEFAULT_MAX_ITER,
-        metavar="K",
-        help=f"NMF iterations per restart ({DEFAULT_MAX_ITER})",
-    )
+    _add_numbers(parser, [
+        ("--threshold", float, 0.9, "FRACTION", "VAF threshold for the suggested N, a fraction (0.9 = 90 %%)"),
+        ("--restarts", int, DEFAULT_RESTARTS, "K",
+         f"NMF runs at most, the first from NNDSVDa, the others seeded random ({DEFAULT_RESTARTS})"),
+        ("--agree", int, DEFAULT_AGREE, "K",
+         f"stop the restarts once this many reach the best VAF within 1e-4; 0 runs all ({DEFAULT_AGREE})"),
+        ("--seed", int, 0, "SEED", "seed of the NMF restarts (0)"),
+        ("--tol", float, DEFAULT_TOL, None,
+         f"a run stops when one iteration gains less VAF than this ({DEFAULT_TOL:g})"),
+        ("--max-iter", int, DEFAULT_MAX_ITER, "K", f"NMF iterations per restart ({DEFAULT_MAX_ITER})"),
+    ])  # fmt: skip
+
+
+# The filter options: (flag, the ProcessingSettings field it sets, type, metavar, help); the
+# field's default is the option's.
+# fmt: off
+FILTER_OPTIONS = (
+    ("--band-order", "band_order", int, "ORDER",
+     "Butterworth order of the band-pass, run forward and backward"),
+    ("--lowpass", "lowpass_hz", float, "HZ", "envelope low-pass in Hz"),
+    ("--lowpass-order", "lowpass_order", int, "ORDER",
+     "Butterworth order of the low-pass, run forward and backward"),
+    ("--rate", "target_rate_hz", float, "HZ", "envelope rate in Hz"),
+)
+# fmt: on
 
 
 def _add_processing_arguments(g) -> None:
@@ -316,26 +305,11 @@ def _add_processing_arguments(g) -> None:
         default=[d.band_low_hz, d.band_high_hz],
         help="band-pass edges in Hz (10 450)",
     )
-    g.add_argument(
-        "--band-order",
-        type=int,
-        default=d.band_order,
-        metavar="ORDER",
-        help="Butterworth order of the band-pass, run forward and backward (4)",
-    )
-    g.add_argument(
-        "--lowpass", type=float, default=d.lowpass_hz, metavar="HZ", help="envelope low-pass in Hz (6)"
-    )
-    g.add_argument(
-        "--lowpass-order",
-        type=int,
-        default=d.lowpass_order,
-        metavar="ORDER",
-        help="Butterworth order of the low-pass, run forward and backward (4)",
-    )
-    g.add_argument(
-        "--rate", type=float, default=d.target_rate_hz, metavar="HZ", help="envelope rate in Hz (100)"
-    )
+    for flag, name, kind, metavar, what in FILTER_OPTIONS:
+        default = getattr(d, name)
+        g.add_argument(
+            flag, dest=name, type=kind, default=default, metavar=metavar, help=f"{what} ({default:g})"
+        )
     g.add_argument(
         "--normalise",
         choices=NORMALISATIONS,
@@ -367,20 +341,17 @@ def settings_from_args(args: argparse.Namespace) -> ProcessingSettings:
     s = ProcessingSettings(
         band_low_hz=args.band[0],
         band_high_hz=args.band[1],
-        band_order=args.band_order,
-        lowpass_hz=args.lowpass,
-        lowpass_order=args.lowpass_order,
-        target_rate_hz=args.rate,
         normalise=args.normalise,
         ecg=args.ecg,
         max_gap_s=args.max_gap,
+        **{name: getattr(args, name) for _, name, *_ in FILTER_OPTIONS},
     )
     s.validate()
     return s
 
 
-def _check_nmf_options(args: argparse.Namespace) -> None:
-    """Refuse impossible NMF options before any file is read."""
+def nmf_options_from_args(args: argparse.Namespace) -> NmfOptions:
+    """The NMF options of the command line; InputError for impossible ones (before any file is read)."""
     checks = [
         ("n", args.n is None or args.n >= 1, "--n must be at least 1"),
         ("threshold", 0.0 < args.threshold <= 1.0, "--threshold is a VAF fraction in (0, 1], e.g. 0.9"),
@@ -392,6 +363,9 @@ def _check_nmf_options(args: argparse.Namespace) -> None:
     for name, ok, what in checks:
         if not ok:
             raise InputError(f"{what}, got {getattr(args, name)!r}", field=name)
+    return NmfOptions(
+        restarts=args.restarts, agree=args.agree, seed=args.seed, tol=args.tol, max_iter=args.max_iter
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -400,16 +374,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("give only one of --windows, --events and --onsets")
     settings = settings_from_args(args)
     windows = parse_windows(args.windows) if args.windows else None
-    _check_nmf_options(args)
+    options = nmf_options_from_args(args)
     out = args.out or f"{Path(args.file).stem}_synergies"
     check_output_folder(out)  # before the work, so a bad --out costs nothing
     # the folder is locked and its disk checked for the whole run (the envelopes, CSVs and figures)
     size = Path(args.file).stat().st_size if Path(args.file).is_file() else 0
     with reserve(out, need_bytes=size // 4 + 8 * 1024**2):
-        return _read_extract_write(args, out, settings, windows)
+        return _read_extract_write(args, out, settings, windows, options)
 
 
-def _read_extract_write(args: argparse.Namespace, out, settings, windows) -> int:
+def _read_extract_write(args: argparse.Namespace, out, settings, windows, options: NmfOptions) -> int:
     from ..io import read_emg
 
     recording = read_emg(args.file, channels=args.muscles)
@@ -423,22 +397,18 @@ def _read_extract_write(args: argparse.Namespace, out, settings, windows) -> int
             bar(fraction, "processing EMG" if fraction < 0.3 else "extracting synergies")
 
     try:
-        result = extract(
+        result = extraction.extract(
             recording,
             settings,
             n=args.n,
             threshold=args.threshold,
-            restarts=args.restarts,
-            seed=args.seed,
-            tol=args.tol,
-            max_iter=args.max_iter,
+            options=options,
             windows=windows,
             events=tuple(args.events) if args.events else None,
             onsets=args.onsets,
             mvc=mvc,
-            progress=progress,
-            agree=args.agree,
             input_kind=args.input,
+            progress=progress,
         )
         path = write_outputs(result, out, input_file=str(args.file), plots=not args.no_plots)
     finally:

@@ -162,39 +162,24 @@ def calibrate(
 
     Returns a :class:`Calibration` (scaled model, fitted marker set, residual RMS in mm).
     """
-    if not isinstance(model, KinematicModel):
-        model = model_from_skeleton(model)
-    model = model.copy()
-    model.prepare()
+    model = _working_copy(model)
     used_set, pos = matched_positions(markers, marker_set, lab_frame, frames, allow_missing)
     present = np.all(np.isfinite(pos), axis=2)
     if pos.shape[0] == 0:
         raise InputError("the calibration range has no frames", path=markers.source or None)
     pick = _calibration_frames(present, n_frames)
     pos_c = pos[pick]
-    hjc = hip_joint_centre or marker_set.model.get("hip_joint_centre", "template")
     used_set, k_off, bounds = _placed_by_rule(
-        model,
-        used_set,
-        pos,
-        hjc,
-        hip_joint_centre is not None,
-        offset_stiffness,
-        scale_bounds,
-        markers.source,
+        model, used_set, pos, hip_joint_centre, offset_stiffness, scale_bounds, markers.source
     )
     template = used_set.offsets().copy()
     problem = MarkerProblem(model, used_set)
     free = np.flatnonzero(driven_dofs(problem))
-    qs = np.zeros((len(pick), model.n_dofs))
-    seeded = np.zeros(len(pick), dtype=bool)
-    if pose is not None:
-        qs[:] = np.asarray(pose, dtype=float)
-    else:
-        seeded = _seed_poses(
-            qs, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel
-        )
-        progress = subrange(progress, 0.5, 1.0)
+    qs, seeded = _start_poses(
+        pose, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel
+    )
+    if pose is None:
+        progress = subrange(progress, 0.5, 1.0)  # the first half went to the continuous IK
     stiffness = (k_off, scale_stiffness, bounds)
     data = (qs, pos_c, present[pick], template)
     offsets, rms = _alternate(
@@ -209,20 +194,52 @@ def calibrate(
         )
     progress(1.0, "calibration")
     offsets = _reported_offsets(model, problem, qs, pos_c, present[pick], offsets)
+    return _calibration(problem, used_set, offsets, rms, qs)
+
+
+def _working_copy(model: KinematicModel | Skeleton | None) -> KinematicModel:
+    """A prepared copy of ``model`` (a skeleton, or the default one, made a model first) to scale."""
+    if not isinstance(model, KinematicModel):
+        model = model_from_skeleton(model)
+    model = model.copy()
+    model.prepare()
+    return model
+
+
+def _start_poses(pose, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel):
+    """The starting postures of the calibration frames and which of them the continuous IK seeded.
+
+    A known ``pose`` is held in every frame (none seeded); otherwise :func:`_seed_poses`.
+    """
+    qs = np.zeros((len(pick), model.n_dofs))
+    if pose is not None:
+        qs[:] = np.asarray(pose, dtype=float)
+        return qs, np.zeros(len(pick), dtype=bool)
+    seeded = _seed_poses(
+        qs, pick, markers, used_set, model, lab_frame, frames, allow_missing, progress, cancel
+    )
+    return qs, seeded
+
+
+def _calibration(problem, used_set, offsets, rms, qs) -> Calibration:
+    """The :class:`Calibration` of the fitted ``offsets``, the model's scales as they are."""
+    model = problem.model
     problem.offsets = offsets
     model.prepare()
     scale_map = {b: float(s) for b, s in zip(model.bodies, model.scales)}
     return Calibration(model, used_set.with_offsets(offsets), float(rms), scale_map, qs)
 
 
-def _placed_by_rule(model, used_set, pos, hjc, explicit, offset_stiffness, scale_bounds, source):
+def _placed_by_rule(model, used_set, pos, hip_joint_centre, offset_stiffness, scale_bounds, source):
     """The marker set, per-marker offset stiffness and per-segment scale bounds of the calibration.
 
-    With ``hjc == "davis"`` the Plug-in Gait pelvis (:mod:`synergy_addon.mocap.pelvis`) places
-    the pelvis markers and hip centres (``model`` changed in place), then holds them: stiffness
-    1e6 and the pelvis scale fixed. When the file cannot give it and it was not asked for
-    ``explicit``-ly (the template's choice), a warning and the template's hip centres.
+    The rule is ``hip_joint_centre``, or when None the marker set's ``[model] hip_joint_centre``
+    (default "template"). With "davis" the Plug-in Gait pelvis (:mod:`synergy_addon.mocap.pelvis`)
+    places the pelvis markers and hip centres (``model`` changed in place), then holds them:
+    stiffness 1e6 and the pelvis scale fixed. When the file cannot give it and it was not asked
+    for (the marker set's choice), a warning and the template's hip centres.
     """
+    hjc = hip_joint_centre or used_set.model.get("hip_joint_centre", "template")
     k_off = np.full(len(used_set.markers), float(offset_stiffness))
     lo, hi = np.full(len(model.bodies), scale_bounds[0]), np.full(len(model.bodies), scale_bounds[1])
     if hjc not in ("davis", "template"):
@@ -231,7 +248,7 @@ def _placed_by_rule(model, used_set, pos, hjc, explicit, offset_stiffness, scale
         try:
             used_set, held = apply_davis_pelvis(model, used_set, pos)
         except InputError as exc:
-            if explicit:
+            if hip_joint_centre is not None:
                 raise
             warnings.warn(f"{source}: {exc}; the template's hip centres are fitted", SynergyWarning, 3)
             held = np.zeros(len(used_set.markers), dtype=bool)

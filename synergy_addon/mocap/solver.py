@@ -50,33 +50,21 @@ def gauss_newton(
     col = {int(d): k for k, d in enumerate(free)}
     balls = _stepped_balls(balls, col, q0)
     in_ball = np.isin(free, balls.ravel())
-    n_b, n_free = q0.shape[0], free.size
     q = q0.copy()
-    x, rot, _, axis_w, origin_w = problem.markers(q)
-    r = (target - x) * w[..., None]
-    cost = np.sum(r * r, axis=(1, 2))
-    lam = np.full(n_b, damping)
-    done = np.zeros(n_b, dtype=bool)
-    diag = np.arange(n_free)
+    x, rot, axis_w, origin_w, r, cost = _evaluate(problem, target, w, q)
+    lam = np.full(q0.shape[0], damping)
+    done = np.zeros(q0.shape[0], dtype=bool)
     jt, stale = None, np.inf
-    w_t = w[:, None, None, :]
     fs = slice(None) if np.array_equal(free, np.arange(model.n_dofs)) else free  # views when all are free
     lo_f, hi_f, q0_f = model.lower[fs], model.upper[fs], q0[:, fs]
     for _ in range(max_iter):
         if stale > _REUSE_RAD:
             # near the minimum the Jacobian hardly changes: it is kept while the steps since it
             # was evaluated add up to less than _REUSE_RAD (a chord step; r is always fresh)
-            axes = fixed_axes(model, balls, rot, axis_w) if balls.size else axis_w
-            jt = (problem.jacobian_t(x, axes, origin_w, free) * w_t).reshape(n_b, n_free, -1)
-            h_jac, stale = jt @ np.swapaxes(jt, 1, 2), 0.0
-        h = h_jac.copy()
-        g = (jt @ np.swapaxes(r, 1, 2).reshape(n_b, -1, 1))[..., 0]
-        # a weak pull towards the warm start keeps unobservable directions still
-        # Marquardt scaling, floored so weakly observed DoF are damped too
-        hd = h[:, diag, diag]
-        h[:, diag, diag] += prior + lam[:, None] * (hd + 1e-2 * hd.mean(axis=1, keepdims=True) + 1e-12)
+            jt, h_jac = _weighted_jacobian(problem, balls, x, rot, axis_w, origin_w, free, w)
+            stale = 0.0
         qf = q[:, fs]
-        g -= prior * (qf - q0_f)
+        h, g = _damped_system(h_jac, jt, r, lam, prior, qf - q0_f)
         step = _limited_step(h, g, qf, lo_f, hi_f, in_ball)
         # converged before trying the step: it is tiny, or the linear model promises no real decrease
         total_old = cost + prior * np.sum((qf - q0_f) ** 2, axis=1)
@@ -88,9 +76,7 @@ def gauss_newton(
         q_new[:, fs] = np.clip(qf + step, lo_f, hi_f)
         if balls.size:
             step_balls(model, balls, rot, q, q_new, step, col)
-        x_new, rot_new, _, axis_new, origin_new = problem.markers(q_new)
-        r_new = (target - x_new) * w[..., None]
-        cost_new = np.sum(r_new * r_new, axis=(1, 2))
+        x_new, rot_new, axis_new, origin_new, r_new, cost_new = _evaluate(problem, target, w, q_new)
         pen_new = prior * np.sum((q_new[:, fs] - q0_f) ** 2, axis=1)
         better = (cost_new + pen_new <= total_old) & ~done
         moved = np.max(np.abs(q_new - q), axis=1)
@@ -108,6 +94,34 @@ def gauss_newton(
         if done.all():
             break
     return q, x, None if jt is None else np.swapaxes(jt, 1, 2), cost
+
+
+def _evaluate(problem: MarkerProblem, target: np.ndarray, w: np.ndarray, q: np.ndarray) -> tuple:
+    """At ``q``: model markers, segment rotations, joint axes and origins, weighted residuals, cost."""
+    x, rot, _, axis_w, origin_w = problem.markers(q)
+    r = (target - x) * w[..., None]
+    return x, rot, axis_w, origin_w, r, np.sum(r * r, axis=(1, 2))
+
+
+def _weighted_jacobian(problem: MarkerProblem, balls, x, rot, axis_w, origin_w, free, w) -> tuple:
+    """The weighted Jacobian of the free DoF, transposed ``(B, n_free, 3 n_markers)``, and its J^T J."""
+    axes = fixed_axes(problem.model, balls, rot, axis_w) if balls.size else axis_w
+    n_b, n_free = w.shape[0], free.size
+    jt = (problem.jacobian_t(x, axes, origin_w, free) * w[:, None, None, :]).reshape(n_b, n_free, -1)
+    return jt, jt @ np.swapaxes(jt, 1, 2)
+
+
+def _damped_system(h_jac, jt, r, lam, prior, dq) -> tuple[np.ndarray, np.ndarray]:
+    """The damped normal equations ``h step = g`` of one iteration (``dq``: free DoF minus warm start)."""
+    diag = np.arange(h_jac.shape[1])
+    h = h_jac.copy()
+    g = (jt @ np.swapaxes(r, 1, 2).reshape(r.shape[0], -1, 1))[..., 0]
+    # a weak pull towards the warm start keeps unobservable directions still
+    # Marquardt scaling, floored so weakly observed DoF are damped too
+    hd = h[:, diag, diag]
+    h[:, diag, diag] += prior + lam[:, None] * (hd + 1e-2 * hd.mean(axis=1, keepdims=True) + 1e-12)
+    g -= prior * dq
+    return h, g
 
 
 def _stepped_balls(balls, col: dict, q0: np.ndarray) -> np.ndarray:

@@ -1,14 +1,15 @@
 """The ANLS core of the synergy factorisation (paper, eq. 1-2): A ~ W C by
 alternating non-negative least squares (Kim and Park 2008) with extrapolated
-iterates (Ang and Gillis 2019) and seeded restarts, the result type
-:class:`SynergySet` and the VAF. :mod:`synergy_addon.synergies.nmf` is the
-public face of this module, of ``nnls`` and of ``fitting``.
+iterates (Ang and Gillis 2019) and seeded restarts, the options of the runs
+(:class:`NmfOptions`), the result type :class:`SynergySet` and the VAF.
+:mod:`synergy_addon.synergies.nmf` is the public face of this module, of
+``nnls`` and of ``fitting``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -23,6 +24,28 @@ DEFAULT_MAX_ITER = 500
 # further random starts then almost never find a better optimum.
 DEFAULT_AGREE = 3
 AGREE_VAF = 1e-4
+
+
+@dataclass(frozen=True)
+class NmfOptions:
+    """The settings of every NMF run of an extraction (see :func:`extract_synergies`).
+
+    Attributes:
+        restarts: runs at most per N, the first from NNDSVDa, the others seeded random.
+        agree: stop the restarts once this many reach the best VAF (0 runs all).
+        seed: seed of the random restarts.
+        tol: a run stops when one iteration gains less VAF than this (fraction).
+        max_iter: iterations per run.
+    """
+
+    restarts: int = DEFAULT_RESTARTS
+    agree: int = DEFAULT_AGREE
+    seed: int = 0
+    tol: float = DEFAULT_TOL
+    max_iter: int = DEFAULT_MAX_ITER
+
+    def to_dict(self) -> dict:
+        return asdict(self)
 
 
 # --------------------------------------------------------------------------- results

@@ -28,22 +28,13 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 from ..errors import InputError, SynergyWarning
 from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 from ..recording import Recording
 from .emg import Choice, Normalisation, ProcessingSettings, TrialSet, looks_like_envelopes, process_emg
-from .nmf import (
-    DEFAULT_AGREE,
-    DEFAULT_MAX_ITER,
-    DEFAULT_RESTARTS,
-    DEFAULT_TOL,
-    SynergySet,
-    extract_synergies,
-    suggest_n,
-    vaf_curve,
-)
+from .nmf import NmfOptions, SynergySet, extract_synergies, suggest_n, vaf_curve
 
 DEFAULT_THRESHOLD = 0.9
 
@@ -54,28 +45,6 @@ class InputKind(Choice):
     AUTO = "auto"
     EMG = "emg"
     ENVELOPE = "envelope"
-
-
-@dataclass(frozen=True)
-class NmfOptions:
-    """The settings of every NMF run of an extraction (see :func:`nmf.extract_synergies`).
-
-    Attributes:
-        restarts: runs at most per N, the first from NNDSVDa, the others seeded random.
-        agree: stop the restarts once this many reach the best VAF (0 runs all).
-        seed: seed of the random restarts.
-        tol: a run stops when one iteration gains less VAF than this (fraction).
-        max_iter: iterations per run.
-    """
-
-    restarts: int = DEFAULT_RESTARTS
-    agree: int = DEFAULT_AGREE
-    seed: int = 0
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -162,7 +131,7 @@ def synergies_with_curve(
     n: int | None = None,
     *,
     threshold: float = DEFAULT_THRESHOLD,
-    options: NmfOptions = NmfOptions(),
+    options: NmfOptions | None = None,
     muscles: Sequence[str] | None = None,
     progress: ProgressCallback = no_progress,
     cancel: CancelToken | None = None,
@@ -170,8 +139,10 @@ def synergies_with_curve(
     """The VAF curve N = 1..D of ``trials.data``, the chosen set and the suggested N.
 
     ``n`` None picks the suggested N. ``muscles`` names the rows of W
-    (default: the trials' channels). Returns ``(curve, chosen, suggested_n)``.
+    (default: the trials' channels); ``options`` default to :class:`NmfOptions`'s.
+    Returns ``(curve, chosen, suggested_n)``.
     """
+    options = options or NmfOptions()
     D = trials.data.shape[0]
     kwargs = {**options.to_dict(), "muscles": list(muscles or trials.channels), "rate_hz": trials.rate_hz}
     curve = vaf_curve(

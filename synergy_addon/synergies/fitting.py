@@ -9,12 +9,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError
-from ..progress import CancelToken, ProgressCallback, no_progress, subrange
+from ..progress import ProgressCallback, no_progress, subrange
 from .anls import (
-    DEFAULT_AGREE,
-    DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
-    DEFAULT_TOL,
     SynergySet,
     _check_matrix,
     _check_n,
@@ -27,21 +24,17 @@ def vaf_curve(
     A,
     n_max: int | None = None,
     *,
-    muscles: Sequence[str] | None = None,
     restarts: int = DEFAULT_RESTARTS,
-    seed: int = 0,
-    tol: float = DEFAULT_TOL,
-    max_iter: int = DEFAULT_MAX_ITER,
-    rate_hz: float = 0.0,
     progress: ProgressCallback = no_progress,
-    cancel: CancelToken | None = None,
-    agree: int = DEFAULT_AGREE,
     threshold: float | None = None,
     margin: int = 2,
+    **options,
 ) -> list[SynergySet]:
     """Synergy sets for N = 1..n_max (default: the number of muscles D).
 
     ``[s.vaf for s in result]`` is the VAF curve; pass it to :func:`suggest_n`.
+    ``options`` are the other keywords of :func:`extract_synergies` (``muscles``,
+    ``agree``, ``seed``, ``tol``, ``max_iter``, ``rate_hz``, ``cancel``), the same for every N.
     With a ``threshold`` (VAF fraction), the points more than ``margin``
     beyond the first N reaching it are computed with one restart only (the
     deterministic NNDSVDa start): they only draw the tail of the curve, and
@@ -60,21 +53,7 @@ def vaf_curve(
     for n in range(1, n_max + 1):
         sub = subrange(progress, done / total, (done + n) / total)
         tail = reached is not None and n > reached + margin
-        out.append(
-            extract_synergies(
-                A,
-                n,
-                muscles=muscles,
-                restarts=1 if tail else restarts,
-                agree=agree,
-                seed=seed,
-                tol=tol,
-                max_iter=max_iter,
-                rate_hz=rate_hz,
-                progress=sub,
-                cancel=cancel,
-            )
-        )
+        out.append(extract_synergies(A, n, restarts=1 if tail else restarts, progress=sub, **options))
         if threshold is not None and reached is None and out[-1].vaf >= threshold:
             reached = n
         done += n

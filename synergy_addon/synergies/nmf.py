@@ -16,8 +16,8 @@ literature: ``1 - ||A - W C||^2 / ||A||^2`` (no mean is removed).
 See docs/synergies.md for the stopping rules and the defaults.
 
 The code lives in three modules, all importable from here: ``nnls`` (the
-block principal pivoting solver), ``anls`` (the factorisation, its result
-type and the VAF) and ``fitting`` (the VAF curve and the suggested N, fixed-W
+block principal pivoting solver), ``anls`` (the factorisation, its options
+and result types and the VAF) and ``fitting`` (the VAF curve and the suggested N, fixed-W
 coefficients, matching two synergy sets).
 """
 
@@ -29,6 +29,7 @@ from .anls import (
     DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
     DEFAULT_TOL,
+    NmfOptions,
     SynergySet,
     extract_synergies,
     nndsvda_synergies,
@@ -44,6 +45,7 @@ __all__ = [
     "DEFAULT_MAX_ITER",
     "DEFAULT_RESTARTS",
     "DEFAULT_TOL",
+    "NmfOptions",
     "SynergySet",
     "_bpp",
     "extract_synergies",
