@@ -14,6 +14,7 @@ Public API:
 * :func:`tracking_residuals(trial, q, stable)`: ``(B, m)`` residuals of a batch
 * :func:`r2_of(trial, q)`: r^2 per DoF of one rollout
 * :func:`check_inputs(sim, W, C)`, :func:`poll(cancel)`
+* :func:`fit_length(C, n)`: C(t) cropped or padded to a simulator's ``n`` control samples
 """
 
 from __future__ import annotations
@@ -47,6 +48,18 @@ class Trial:
     def target(self) -> np.ndarray:
         """Recorded muscle-DoF angles ``(n_dofs, n_steps)``, radians."""
         return self.sim.target
+
+
+def fit_length(C: np.ndarray, n: int) -> np.ndarray:
+    """C ``(N, T)`` cropped or padded with its edge values to ``n`` columns (a new array).
+
+    A trial's C(t) cut from the concatenated trials may be a sample longer or
+    shorter than the control samples of the window its simulator replays.
+    """
+    C = np.asarray(C, float)
+    if C.shape[1] >= n:
+        return C[:, :n].copy()
+    return np.concatenate([C, np.repeat(C[:, -1:], n - C.shape[1], axis=1)], axis=1)
 
 
 def check_inputs(sim: Simulator, w: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

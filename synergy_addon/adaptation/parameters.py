@@ -405,25 +405,36 @@ def optimise_parameters(
         fitted = space.decode(outcome.x) if outcome.status is not Status.DIVERGED else initial
     else:
         fitted, outcome = _per_dof(coarse, w, cs, initial, options, max_torque_ratio, report)
-    fitted, cost, status, message, notes = _judge(stage, trials, w, cs, fitted, initial, cost0, outcome)
+    judged = _judge(stage, trials, w, cs, fitted, initial, cost0, outcome)
     replay = trials[0] if calibration is None else Trial(sim, c, rate_hz, label)
-    fields = dict(n_evaluations=outcome.evaluations, log=outcome.log, initial_muscles=initial, method=mode,
-                  r2_before=_r2_start(sim, w, c, rate_hz, initial, failure0), cost_before=cost0)  # fmt: skip
-    try:
-        sim.set_muscles(fitted)
-        result = simulated_stage("parameters", replay, w, c, t0, status=status, message=message, notes=notes,
-                                 cost=cost, muscles=fitted, **fields)  # fmt: skip
-    except SolverError as exc:
-        # the replayed throw blew up with the fit: the last good parameters (the start) are kept
-        message = f"diverged on throw '{label}' with the fitted parameters ({exc}); the start is kept"
-        warnings.warn(f"{stage}: {message}", SynergyWarning, stacklevel=2)
-        sim.set_muscles(initial)
-        result = simulated_stage("parameters", replay, w, c, t0, status=Status.DIVERGED, message=message,
-                                 notes=notes, cost=cost0, muscles=initial, **fields)  # fmt: skip
-    finally:
-        sim.set_muscles(initial)
+    result = _replayed_stage(stage, replay, w, c, t0, judged, n_evaluations=outcome.evaluations, log=outcome.log,
+                             initial_muscles=initial, method=mode, cost_before=cost0,
+                             r2_before=_r2_start(sim, w, c, rate_hz, initial, failure0))  # fmt: skip
     progress(1.0, stage)
     return result
+
+
+def _replayed_stage(stage: str, replay: Trial, w, c, t0: float, judged: tuple, **fields) -> StageResult:
+    """The stage simulated on the replayed throw with the ``judged`` fit (:func:`_judge`).
+
+    Where the replayed throw blows up with the fit, the last good parameters
+    (the start, ``fields["initial_muscles"]``) are kept and the status is
+    DIVERGED. ``replay.sim`` is left with the start's muscles either way.
+    """
+    fitted, cost, status, message, notes = judged
+    sim, initial = replay.sim, fields["initial_muscles"]
+    try:
+        sim.set_muscles(fitted)
+        return simulated_stage("parameters", replay, w, c, t0, status=status, message=message, notes=notes,
+                               cost=cost, muscles=fitted, **fields)  # fmt: skip
+    except SolverError as exc:
+        message = f"diverged on throw '{replay.label}' with the fitted parameters ({exc}); the start is kept"
+        warnings.warn(f"{stage}: {message}", SynergyWarning, stacklevel=3)
+        sim.set_muscles(initial)
+        return simulated_stage("parameters", replay, w, c, t0, status=Status.DIVERGED, message=message,
+                               notes=notes, cost=fields["cost_before"], muscles=initial, **fields)  # fmt: skip
+    finally:
+        sim.set_muscles(initial)
 
 
 def _judge(stage: str, trials, w, cs, fitted: MuscleSet, initial: MuscleSet, cost0: float, outcome: Outcome):

@@ -51,7 +51,7 @@ from ..errors import SynergyError
 RECORD_FILE = "batch_session.json"
 RECORD_FORMAT = "synergy-control/batch-session"
 MAX_STARTS = 2  # the first try and one retry
-THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of each simulator (character.simulate.default_threads)
+THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of each simulator (character.rollouts.default_threads)
 
 # What a solve imports on first use (about 700 modules, mostly scipy's; 1 to 2 s of CPU): imported
 # before the local pool forks, every session process starts with them instead of importing them again.
@@ -386,7 +386,7 @@ def roomy_malloc():
 
 def session_threads() -> int:
     """The rollout threads a simulator made now would use."""
-    from ..character.simulate import default_threads
+    from ..character.rollouts import default_threads
 
     return default_threads()
 

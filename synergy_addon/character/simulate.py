@@ -33,6 +33,11 @@ Public API:
 * :class:`SimulationResult` (time_s, dof_names, q, qdot, target, muscle_dofs,
   activations, controls, actuator_names; ``muscle_q``, ``write_controls(path)``)
 * :func:`reduced_skeleton(skeleton, dofs)`, :func:`replay(model, initial_qpos, initial_qvel, controls)`
+
+Those types and functions live in :mod:`.runs` (and are importable from here);
+the recorded targets and the drives' feed-forward in :mod:`.drives`; the
+rollout machinery (threads, control interpolation, eq. 6 per rollout) in
+:mod:`.rollouts`.
 """
 
 from __future__ import annotations
@@ -41,14 +46,13 @@ import copy
 import os
 import tempfile
 import warnings
-from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..errors import InputError, SolverError, SynergyWarning
 from ..recording import JointTrajectory
+from .drives import check_motion, feed_forward, missing_message, recorded_targets, replay_window
 from .mjcf import (
     actuator_names,
     apply_muscle_parameters,
@@ -58,150 +62,29 @@ from .mjcf import (
     default_drive_gains,
     driven_dofs,
 )
-from .muscles import MuscleSet, activation_dynamics
-from .skeleton import Skeleton
+from .muscles import MuscleSet
+from .rollouts import (
+    batch_activation,
+    clear_warnings,
+    default_threads,
+    full_physics_state,
+    raised_warnings,
+    rollout_controls,
+    to_steps,
+)
+from .runs import BatchResult, Character, SimulationResult, reduced_skeleton, replay
+
+__all__ = [
+    "BatchResult",
+    "Character",
+    "SimulationResult",
+    "Simulator",
+    "reduced_skeleton",
+    "replay",
+]
 
 TRACKING_LIMIT_RAD = np.deg2rad(5.0)  # a driven DoF further than this from the recording: unstable
 TRACKING_LIMIT_M = 0.05
-# MuJoCo warnings (mjtWarning indices) that mean the integration went wrong;
-# MuJoCo then resets the state, which the tracking check also catches.
-_WARNING_NAMES = {3: "bad qpos", 4: "bad qvel", 5: "bad qacc (MuJoCo reset the simulation)"}
-
-
-def default_threads() -> int:
-    """Rollout threads when none are given: ``SYNERGY_THREADS`` if set, else up to 2 of the usable cores.
-
-    The usable cores are this process's CPU affinity where the platform has
-    one (a batch worker, a SLURM job or ``taskset`` may be given fewer than
-    the machine has). The results do not depend on the thread count.
-    """
-    text = os.environ.get("SYNERGY_THREADS", "").strip()
-    if text:
-        try:
-            return max(1, int(text))
-        except ValueError:
-            raise InputError(
-                f"SYNERGY_THREADS='{text}' is not a whole number; set it to the rollout threads, e.g. 1",
-                field="SYNERGY_THREADS",
-            ) from None
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # macOS, Windows
-        cores = os.cpu_count() or 1
-    return max(1, min(2, cores))
-
-
-@dataclass(frozen=True)
-class Character:
-    """A skeleton and the muscle table acting on it."""
-
-    skeleton: Skeleton
-    muscles: MuscleSet
-
-
-def reduced_skeleton(skeleton: Skeleton, dofs: list[str]) -> Skeleton:
-    """The segments that are ancestors or descendants of those moved by ``dofs``."""
-    owners = {skeleton.dof(d).segment for d in dofs}
-    parent = {s.name: s.parent for s in skeleton.segments}
-    keep: set[str] = set()
-    for name in owners:
-        node: str | None = name
-        while node is not None:
-            keep.add(node)
-            node = parent[node]
-    changed = True
-    while changed:
-        changed = False
-        for s in skeleton.segments:
-            if s.parent in keep and s.name not in keep and _has_ancestor_in(s.name, owners, parent):
-                keep.add(s.name)
-                changed = True
-    segments = tuple(s for s in skeleton.segments if s.name in keep)
-    kept_dofs = tuple(d for d in skeleton.dofs if d.segment in keep)
-    return replace(skeleton, segments=segments, dofs=kept_dofs)
-
-
-def _has_ancestor_in(name: str, owners: set[str], parent: dict[str, str | None]) -> bool:
-    node: str | None = name
-    while node is not None:
-        if node in owners:
-            return True
-        node = parent[node]
-    return False
-
-
-@dataclass
-class SimulationResult:
-    """One simulated trajectory, sampled at every step (``time_s``, seconds).
-
-    ``q``/``qdot``/``target`` are ``(n_dofs, n_steps)`` over ``dof_names``
-    (radians / metres); ``activations`` ``(n_muscles, n_steps)``; ``controls``
-    ``(n_steps, n_actuators)`` are the actuator controls in model order
-    (``actuator_names``), enough to replay the run on the written MJCF.
-    """
-
-    time_s: np.ndarray
-    dof_names: list[str]
-    q: np.ndarray
-    qdot: np.ndarray
-    target: np.ndarray
-    muscle_dofs: list[str]
-    activations: np.ndarray
-    controls: np.ndarray
-    actuator_names: list[str]
-    max_tracking_error: float
-
-    @property
-    def muscle_q(self) -> np.ndarray:
-        """Angles of the muscle-driven DoF, ``(n_muscle_dofs, n_steps)``, radians."""
-        return self.q[[self.dof_names.index(d) for d in self.muscle_dofs]]
-
-    @property
-    def muscle_target(self) -> np.ndarray:
-        return self.target[[self.dof_names.index(d) for d in self.muscle_dofs]]
-
-    def write_controls(self, path: str | os.PathLike) -> Path:
-        """CSV of the controls (time_s, then one column per actuator), for replaying the MJCF."""
-        path = Path(path)
-        header = ",".join(["time_s", *self.actuator_names])
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            np.savetxt(
-                fh,
-                np.column_stack([self.time_s, self.controls]),
-                delimiter=",",
-                header=header,
-                comments="",
-                fmt="%.12g",
-            )
-        os.replace(tmp, path)
-        return path
-
-
-@dataclass
-class BatchResult:
-    """Muscle-DoF angles of many rollouts: ``q`` ``(B, n_muscle_dofs, n_steps)``, radians;
-    ``stable`` ``(B,)`` is False where a rollout blew up (its q is then NaN from there)."""
-
-    q: np.ndarray
-    stable: np.ndarray
-    failure: list[str]
-
-
-def replay(model, initial_qpos: np.ndarray, initial_qvel: np.ndarray, controls: np.ndarray) -> np.ndarray:
-    """Step a plain MuJoCo model with recorded controls; returns qpos ``(n_steps, nq)``
-    (row 0 is the initial state, row h the state after h steps)."""
-    import mujoco
-
-    data = mujoco.MjData(model)
-    data.qpos[:] = initial_qpos
-    data.qvel[:] = initial_qvel
-    out = np.empty((controls.shape[0], model.nq))
-    for h in range(controls.shape[0]):
-        out[h] = data.qpos
-        data.ctrl[:] = controls[h]
-        mujoco.mj_step(model, data)
-    return out
 
 
 class Simulator:
@@ -235,8 +118,6 @@ class Simulator:
         drive_frequency: float = 1000.0,
         nthread: int | None = None,
     ) -> None:
-        import mujoco
-
         self.character = character
         self.motion = motion
         self._options = dict(
@@ -252,66 +133,28 @@ class Simulator:
         self.muscle_dofs = list(self.muscles.dofs)
         full = character.skeleton
         for d in self.muscle_dofs:
-            full.dof(d)
+            full.dof(d)  # a muscle on a DoF the skeleton lacks is refused here, naming it
         self.skeleton = reduced_skeleton(full, self.muscle_dofs) if reduced else full
         self.dof_names = self.skeleton.dof_names
         self.timestep = float(timestep)
         self.activation_dynamics = activation_dynamics
         self.nthread = nthread or default_threads()
-
-        for d in self.muscle_dofs:
-            if d not in motion.names:
-                raise InputError(
-                    f"the motion has no coordinate '{d}', which muscles drive; map it in [motion]",
-                    path=motion.source or None,
-                    channel=d,
-                )
-        t_motion = motion.time_s
-        if motion.n_frames < 4:
-            raise InputError("the motion needs at least 4 frames", path=motion.source or None)
-        t0 = t_motion[0] if start_s is None else float(start_s)
-        t1 = t_motion[-1] if stop_s is None else float(stop_s)
-        if not (t_motion[0] - 1e-9 <= t0 < t1 <= t_motion[-1] + 1e-9):
-            raise InputError(
-                f"window {t0:.3f} to {t1:.3f} s lies outside the motion ({t_motion[0]:.3f} to {t_motion[-1]:.3f} s)",
-                path=motion.source or None,
-            )
-        n_steps = int(np.floor((t1 - t0) / self.timestep + 1e-9)) + 1
-        self.time_s = t0 + np.arange(n_steps) * self.timestep
-        self.n_steps = n_steps
-        self.start_s = t0
-
-        standing = full.standing_pose()
-        qd = np.empty((len(self.dof_names), n_steps))
-        qdd = np.empty_like(qd)
-        qddd = np.empty_like(qd)
-        missing = []
-        for i, name in enumerate(self.dof_names):
-            if name in motion.names:
-                values = motion.coordinate(name)
-                if not np.all(np.isfinite(values)):
-                    bad = int(np.flatnonzero(~np.isfinite(values))[0])
-                    raise InputError(
-                        f"coordinate '{name}' is not finite",
-                        path=motion.source or None,
-                        channel=name,
-                        frame=bad,
-                    )
-                spline = CubicSpline(t_motion, values)
-                qd[i], qdd[i], qddd[i] = spline(self.time_s), spline(self.time_s, 1), spline(self.time_s, 2)
-            else:
-                missing.append(name)
-                qd[i], qdd[i], qddd[i] = standing[full.dof_index(name)], 0.0, 0.0
+        check_motion(motion, self.muscle_dofs)
+        self.start_s, self.time_s = replay_window(motion, self.timestep, start_s, stop_s)
+        self.n_steps = self.time_s.size
+        targets = recorded_targets(motion, self.dof_names, full, self.time_s)
+        self.q_desired, self.qdot_desired, self.qacc_desired, missing = targets
         if missing:
-            warnings.warn(
-                f"the motion lacks {len(missing)} driven coordinates ({', '.join(missing[:6])}{' ...' if len(missing) > 6 else ''}); they are held at the standing pose",
-                SynergyWarning,
-                stacklevel=2,
-            )
-        self.q_desired, self.qdot_desired, self.qacc_desired = qd, qdd, qddd
+            warnings.warn(missing_message(missing), SynergyWarning, stacklevel=2)
         self._muscle_rows = [self.dof_names.index(d) for d in self.muscle_dofs]
-        self.target = qd[self._muscle_rows]
+        self.target = self.q_desired[self._muscle_rows]
+        self._build_model(drive_frequency)
+        self._prepare_rollouts()
 
+    # ---- set-up -------------------------------------------------------------------------
+
+    def _build_model(self, drive_frequency: float) -> None:
+        """The MuJoCo model of the simulated body: the muscles, then a drive on every other DoF."""
         self.drive_gains = default_drive_gains(self.skeleton, self.muscles, drive_frequency)
         spec = build_spec(self.skeleton, self.muscles, timestep=self.timestep, drive_gains=self.drive_gains)
         self.model = compile_spec(spec)
@@ -319,15 +162,16 @@ class Simulator:
         self._driven = driven_dofs(self.skeleton, self.muscles)
         self._driven_rows = np.array([self.dof_names.index(d) for d in self._driven], dtype=int)
         self._rotational = np.array([self.skeleton.dof(d).type == "rotation" for d in self._driven])
+
+    def _prepare_rollouts(self) -> None:
+        """The rollouts' per-thread data, the drives' controls and the state every run starts from."""
+        import mujoco
+
         self._datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
-        self._drive_ctrl = self._feed_forward()
-        nstate = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        data = self._datas[0]
-        mujoco.mj_resetData(self.model, data)
-        data.qpos[:] = qd[:, 0]
-        data.qvel[:] = qdd[:, 0]
-        self._initial_state = np.empty(nstate)
-        mujoco.mj_getState(self.model, data, self._initial_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self._drive_ctrl = feed_forward(self.model, self.drive_gains, self._driven, self._driven_rows,
+                                        self.q_desired, self.qdot_desired, self.qacc_desired)  # fmt: skip
+        q0, qdot0 = self.q_desired[:, 0], self.qdot_desired[:, 0]
+        self._initial_state = full_physics_state(self.model, self._datas[0], q0, qdot0)
         self._rollout = None
         self._warned: list[str] = []
         # Every rollout starts the constraint solver (joint limits) from the same
@@ -335,46 +179,10 @@ class Simulator:
         # held, and the result depends on the run's history and thread count.
         self._warmstart = np.zeros((1, self.model.nv))
 
-    # ---- set-up -------------------------------------------------------------------------
-
-    def _feed_forward(self) -> np.ndarray:
-        """Drive controls ``(n_steps, n_driven)``: inverse dynamics of the recording + PD set-points."""
-        import mujoco
-
-        data = mujoco.MjData(self.model)
-        n_driven = len(self._driven)
-        out = np.empty((self.n_steps, n_driven))
-        kp = np.array([self.drive_gains[d][0] for d in self._driven])
-        kv = np.array([self.drive_gains[d][1] for d in self._driven])
-        dof_adr = np.array([self.model.joint(d).dofadr[0] for d in self._driven], dtype=int)
-        for h in range(self.n_steps):
-            data.qpos[:] = self.q_desired[:, h]
-            data.qvel[:] = self.qdot_desired[:, h]
-            data.qacc[:] = self.qacc_desired[:, h]
-            mujoco.mj_inverse(self.model, data)
-            out[h] = data.qfrc_inverse[dof_adr]
-        qd = self.q_desired[self._driven_rows].T
-        vd = self.qdot_desired[self._driven_rows].T
-        return out + kp * qd + kv * vd
-
     def control_time_s(self, rate_hz: float) -> np.ndarray:
         """Times of control samples at ``rate_hz`` covering the replayed window."""
         n = int(np.floor((self.time_s[-1] - self.start_s) * rate_hz + 1e-9)) + 1
         return self.start_s + np.arange(n) / rate_hz
-
-    def _to_steps(self, signal: np.ndarray, rate_hz: float) -> np.ndarray:
-        """Linear interpolation of ``(..., n_ctrl)`` samples (at rate_hz from start) onto the steps."""
-        n_ctrl = signal.shape[-1]
-        pos = (self.time_s - self.start_s) * rate_hz
-        if n_ctrl < int(np.floor(pos[-1] + 1e-9)) + 1:
-            raise InputError(
-                f"{n_ctrl} control samples at {rate_hz:g} Hz do not cover the {self.time_s[-1] - self.start_s:.3f} s window",
-                field="activations",
-            )
-        i0 = np.clip(np.floor(pos).astype(int), 0, n_ctrl - 1)
-        i1 = np.minimum(i0 + 1, n_ctrl - 1)
-        w = pos - i0
-        return signal[..., i0] * (1.0 - w) + signal[..., i1] * w
 
     # ---- models ---------------------------------------------------------------------------
 
@@ -431,30 +239,15 @@ class Simulator:
             )
         if not np.all(np.isfinite(a)):
             raise InputError("activations contain NaN or infinite values", field="activations")
-        steps = a if rate_hz is None else self._to_steps(a, rate_hz)
+        steps = a if rate_hz is None else to_steps(a, self.time_s, self.start_s, rate_hz)
         if steps.shape[-1] < self.n_steps:
             raise InputError(
                 f"{steps.shape[-1]} activation columns for {self.n_steps} steps", field="activations"
             )
         steps = np.clip(steps[..., : self.n_steps], 0.0, 1.0)
         if self.activation_dynamics:
-            steps = self._activation(steps, muscle_sets)
+            steps = batch_activation(steps, self.timestep, self.muscles, muscle_sets)
         return steps
-
-    def _activation(self, steps: np.ndarray, muscle_sets: list[MuscleSet] | None) -> np.ndarray:
-        """Eq. 6 on per-step excitations; a batch whose rows are one excitation (a parameter
-        search) is filtered once per distinct pair of time constants."""
-        ms = self.muscles
-        if muscle_sets is None:
-            return activation_dynamics(steps, self.timestep, ms.tau_ne, ms.tau_act, ms.tau_deact)
-        taus = np.array([(m.tau_act, m.tau_deact) for m in muscle_sets], dtype=float)
-        if steps.ndim == 3 and np.all(steps[:1] == steps):
-            unique, inverse = np.unique(taus, axis=0, return_inverse=True)
-            one = np.broadcast_to(steps[0], (len(unique), *steps.shape[1:]))
-            return activation_dynamics(one, self.timestep, ms.tau_ne, unique[:, :1], unique[:, 1:])[
-                inverse.ravel()
-            ]
-        return activation_dynamics(steps, self.timestep, ms.tau_ne, taus[:, :1], taus[:, 1:])
 
     def _rollout_obj(self):
         from mujoco import rollout
@@ -466,27 +259,16 @@ class Simulator:
     def _roll(self, models, muscle_ctrl: np.ndarray) -> np.ndarray:
         """States ``(B, n_steps, nstate)``: row 0 the initial state, row h after h steps."""
         b = muscle_ctrl.shape[0]
-        control = np.empty((b, self.n_steps - 1, self.model.nu))
-        nm = len(self.muscles.muscles)
-        control[:, :, :nm] = np.swapaxes(muscle_ctrl[:, :, : self.n_steps - 1], 1, 2)
-        control[:, :, nm:] = self._drive_ctrl[None, : self.n_steps - 1]
+        n = self.n_steps - 1
+        control = rollout_controls(muscle_ctrl[:, :, :n], self._drive_ctrl[:n])
         state0 = np.broadcast_to(self._initial_state, (b, self._initial_state.size))
         self._warned = []
         if self.n_steps > 1:
-            for d in self._datas:
-                for w in d.warning:
-                    w.number = 0
+            clear_warnings(self._datas)
             states, _ = self._rollout_obj().rollout(
                 models, self._datas, np.ascontiguousarray(state0), control, initial_warmstart=self._warmstart
             )
-            self._warned = sorted(
-                {
-                    _WARNING_NAMES[k]
-                    for d in self._datas
-                    for k, w in enumerate(d.warning)
-                    if w.number > 0 and k in _WARNING_NAMES
-                }
-            )
+            self._warned = raised_warnings(self._datas)
         else:
             states = np.empty((b, 0, state0.shape[1]))
         return np.concatenate([state0[:, None, :], states], axis=1), control
@@ -498,10 +280,7 @@ class Simulator:
         states after each of the n steps, ``(B, n, nstate)``.
         """
         b, _, n = muscle_ctrl.shape
-        nm = len(self.muscles.muscles)
-        control = np.empty((b, n, self.model.nu))
-        control[:, :, :nm] = np.swapaxes(muscle_ctrl, 1, 2)
-        control[:, :, nm:] = self._drive_ctrl[None, start_step : start_step + n]
+        control = rollout_controls(muscle_ctrl, self._drive_ctrl[start_step : start_step + n])
         state0 = np.ascontiguousarray(np.broadcast_to(state, (b, state.size)))
         states, _ = self._rollout_obj().rollout(
             self.model, self._datas, state0, control, initial_warmstart=self._warmstart

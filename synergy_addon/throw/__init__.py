@@ -8,7 +8,8 @@ the recorded body turned to face the target.
 
 Public API:
 
-* :class:`~.character.ThrowCharacter` (``from_result(PipelineResult)``, ``from_folder(solve_dir)``)
+* :class:`~.character.ThrowCharacter` (``from_result(PipelineResult)``, ``from_folder(solve_dir)``,
+  ``scene(index, yaw)`` -> :class:`~.scene.ThrowScene`)
 * :func:`~.search.throw_at(character, target, options) -> ThrowSolution`,
   :class:`~.search.ThrowOptions`, :func:`~.search.distance_target`
 * :func:`~.replay.resimulate(character, plan, coefficients) -> (ThrowMotion, landing)`, :class:`~.replay.ThrowPlan`
@@ -17,8 +18,9 @@ Public API:
 """
 
 from .ball import BallSpec
-from .character import ThrowCharacter, ThrowMotion
+from .character import ThrowCharacter
 from .replay import ThrowPlan, plan_of, resimulate
+from .scene import ThrowMotion
 from .search import ThrowOptions, ThrowSolution, distance_target, throw_at
 
 __all__ = [

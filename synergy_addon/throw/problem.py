@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .ball import GRAVITY, flight
-from .character import ThrowScene
+from .scene import ThrowScene
 from .shape import correlations, make_shape
 
 RANGE_MARGIN_RAD = np.deg2rad(5.0)  # the search keeps 5 of the allowed 10 degrees in reserve

@@ -14,7 +14,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError
-from .character import ThrowCharacter, ThrowMotion
+from .character import ThrowCharacter
+from .scene import ThrowMotion
 
 
 @dataclass(frozen=True)

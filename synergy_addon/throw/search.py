@@ -54,9 +54,10 @@ import numpy as np
 from ..progress import CancelToken, ProgressCallback, no_progress
 from .aim import azimuth, wrap_angle
 from .ball import flight
-from .character import ThrowCharacter, ThrowMotion, recorded_distance_m
+from .character import ThrowCharacter, recorded_distance_m
 from .problem import ThrowProblem as _Problem
 from .replay import landing_of
+from .scene import ThrowMotion
 from .shape import GAIN_SCALE, shape_search
 
 
