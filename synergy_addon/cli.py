@@ -144,7 +144,7 @@ def _internal_error(exc: BaseException, argv: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit status (see the module docstring)."""
-    from . import outputs
+    from .outputs_process import install_signal_handlers, route_mujoco_log
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -154,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     configure_logging(_log_level(args))
     warnings.showwarning = _show_warning
-    outputs.install_signal_handlers()
-    outputs.route_mujoco_log()
+    install_signal_handlers()
+    route_mujoco_log()
     try:
         return int(args._run(args) or 0)
     except UsageError as exc:

@@ -21,89 +21,43 @@ disk, a kill or a second run never leaves a half-written file or folder:
   of a ``MUJOCO_LOG.TXT`` in the working directory.
 
 Failures raise :class:`~synergy_addon.errors.OutputError` naming the folder.
+
+This module holds the checks, the lock, the manifest and the folders; the
+single atomic files and the temporaries are :mod:`.outputs_files`, the
+signal handlers and MuJoCo's log :mod:`.outputs_process` (both re-exported here).
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import datetime
-import errno
 import json
-import logging
 import os
-import re
-import secrets
 import shutil
-import signal
 import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from .errors import OutputError, Terminated
-
-log = logging.getLogger(__name__)
+from .errors import OutputError
+from .outputs_files import (
+    _LOCK,
+    _OLD,
+    _failure,
+    _held,
+    _live,
+    _pid_alive,
+    _remove,
+    _temp_name,
+    clean_stale,
+    write_bytes_atomic,
+    write_text_atomic,
+)
+from .outputs_process import install_signal_handlers, mujoco_messages, route_mujoco_log
 
 MANIFEST = ".synergy-outputs.json"
-_TMP = ".synergy-tmp-"
-_OLD = ".synergy-old-"
-_LOCK = ".synergy-lock"
-_STALE = re.compile(r"^\..*\.synergy-(tmp|old)-(\d+)-[0-9a-f]+$")
 # Room left on the disk beyond what a run writes, bytes.
 SPACE_MARGIN = 16 * 1024**2
-
-_live: set[Path] = set()  # temporaries of this process, removed on exit and on SIGTERM
-_held: dict[Path, int] = {}  # locks of this process: lock file -> depth (re-entrant)
-
-
-# ------------------------------------------------------------------ helpers
-
-
-def _temp_name(target: Path, kind: str = _TMP) -> Path:
-    return target.parent / f".{target.name}{kind}{os.getpid()}-{secrets.token_hex(4)}"
-
-
-def _remove(path: Path) -> None:
-    with contextlib.suppress(OSError):
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            path.unlink()
-    _live.discard(path)
-
-
-def _failure(exc: OSError, folder: Path, what: str) -> OutputError:
-    reason = exc.strerror or str(exc)
-    hint = {
-        errno.ENOSPC: "free some space or choose another folder",
-        errno.EACCES: "choose a folder you can write to",
-        errno.EPERM: "choose a folder you can write to",
-        errno.EROFS: "the disk is read-only; choose another folder",
-    }.get(exc.errno, "choose another folder")
-    return OutputError(f"cannot {what} ({reason}); nothing was written there: {hint}", path=folder)
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    if os.name == "nt":  # os.kill would terminate the process on Windows
-        import ctypes
-
-        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)
-        if not handle:
-            return ctypes.windll.kernel32.GetLastError() == 5  # access denied: it exists
-        code = ctypes.c_ulong()
-        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
-        ctypes.windll.kernel32.CloseHandle(handle)
-        return code.value == 259  # STILL_ACTIVE
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _existing_ancestor(path: Path) -> Path:
@@ -111,72 +65,6 @@ def _existing_ancestor(path: Path) -> Path:
     while not p.exists() and p != p.parent:
         p = p.parent
     return p
-
-
-# ------------------------------------------------------------------ files
-
-
-def write_bytes_atomic(path: str | os.PathLike, payload: bytes) -> None:
-    """Write ``payload`` to a temporary file beside ``path``, then move it into place.
-
-    A failure (full disk, no permission, a kill) never leaves a half-written
-    file under the destination name; the temporary is removed (at the next
-    run after a kill). Raises :class:`OutputError` naming the folder.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError("the destination folder does not exist; create it first", path=folder)
-    clean_stale(folder)
-    tmp = _temp_name(path)
-    _live.add(tmp)
-    try:
-        with open(tmp, "xb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _live.discard(tmp)
-    except OSError as exc:
-        _remove(tmp)
-        raise _failure(exc, folder, f"write '{path.name}'") from None
-    except BaseException:
-        _remove(tmp)
-        raise
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Atomic text write (UTF-8, newlines as given)."""
-    write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def clean_stale(folder: str | os.PathLike) -> list[Path]:
-    """Remove the temporaries in ``folder`` left by processes that no longer run; returns them."""
-    folder = Path(folder)
-    removed = []
-    try:
-        entries = list(folder.iterdir())
-    except OSError:
-        return removed
-    for p in entries:
-        m = _STALE.match(p.name)
-        pid = int(m.group(2)) if m else _lock_pid(p)
-        if pid is not None and not _pid_alive(pid):
-            _remove(p)
-            removed.append(p)
-            log.info("removed %s, left by an interrupted run (pid %s)", p, pid)
-    return removed
-
-
-def _lock_pid(path: Path) -> int | None:
-    """The pid of a lock file written on this host (None for anything else)."""
-    if not path.name.endswith(_LOCK) or path in _held:
-        return None
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-        return int(info["pid"]) if info.get("host") == socket.gethostname() else None
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return None
 
 
 # ------------------------------------------------------------------ checks and locks
@@ -533,45 +421,21 @@ def add_to_folder(
         return [out / name for name in files]
 
 
-# ------------------------------------------------------------------ process-wide
-
-
-def _cleanup_all() -> None:
-    for p in sorted(_live, key=lambda q: len(str(q)), reverse=True):
-        _remove(p)
-    _held.clear()
-
-
-def _on_sigterm(signum, frame) -> None:
-    # unwinding runs every OutputFolder's cleanup; atexit removes anything left
-    raise Terminated(f"stopped by signal {signum}")
-
-
-def install_signal_handlers() -> None:
-    """SIGTERM (and SIGHUP) remove this process's temporaries and locks before it exits (main thread only)."""
-    atexit.register(_cleanup_all)
-    for name in ("SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None:
-            with contextlib.suppress(ValueError, OSError):  # not the main thread
-                signal.signal(sig, _on_sigterm)
-
-
-mujoco_messages: list[str] = []
-
-
-def route_mujoco_log() -> None:
-    """MuJoCo's warnings (unstable simulation...) go to logging and :data:`mujoco_messages`.
-
-    Without this, MuJoCo appends them to ``MUJOCO_LOG.TXT`` in the working directory.
-    """
-    try:
-        import mujoco
-    except ImportError:
-        return
-
-    def warn(message: str) -> None:
-        mujoco_messages.append(str(message))
-        logging.getLogger("synergy_addon.mujoco").warning("MuJoCo: %s", message)
-
-    mujoco.set_mju_user_warning(warn)
+__all__ = [
+    "MANIFEST",
+    "SPACE_MARGIN",
+    "OutputFolder",
+    "add_to_folder",
+    "check_existing",
+    "check_writable",
+    "clean_stale",
+    "install_signal_handlers",
+    "mujoco_messages",
+    "read_manifest",
+    "register_outputs",
+    "reserve",
+    "route_mujoco_log",
+    "write_bytes_atomic",
+    "write_text_atomic",
+    "written_here",
+]

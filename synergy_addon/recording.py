@@ -30,6 +30,21 @@ def _times(start_time_s: float, n: int, rate_hz: float) -> np.ndarray:
     return start_time_s + np.arange(n) / rate_hz
 
 
+def _check(ok: bool, message: str, source: str) -> None:
+    """An :class:`InputError` naming the recording's file (``source``, if any) unless ``ok``."""
+    if not ok:
+        raise InputError(message, path=source or None)
+
+
+class _Frames:
+    """The frame clock of :class:`MarkerRecording` and :class:`JointTrajectory` (each counts its ``n_frames``)."""
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Time of every frame in seconds."""
+        return _times(self.start_time_s, self.n_frames, self.rate_hz)
+
+
 @dataclass(frozen=True)
 class Event:
     """A labelled instant of a recording (C3D events, foot strikes, releases)."""
@@ -66,15 +81,18 @@ class Recording:
     def __post_init__(self) -> None:
         self.channels = [str(c) for c in self.channels]
         self.data = np.atleast_2d(np.asarray(self.data, dtype=float))
-        if self.data.shape[0] != len(self.channels):
-            raise InputError(
-                f"{len(self.channels)} channel names for {self.data.shape[0]} rows of samples",
-                path=self.source or None,
-            )
-        if not self.rate_hz or not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
-            raise InputError(
-                f"sampling rate must be positive, got {self.rate_hz!r} Hz", path=self.source or None
-            )
+        rows = self.data.shape[0]
+        _check(
+            rows == len(self.channels),
+            f"{len(self.channels)} channel names for {rows} rows of samples",
+            self.source,
+        )
+        rate = self.rate_hz
+        _check(
+            bool(rate) and np.isfinite(rate) and rate > 0,
+            f"sampling rate must be positive, got {rate!r} Hz",
+            self.source,
+        )
         self.rate_hz = float(self.rate_hz)
         if not self.units:
             self.units = ["V"] * len(self.channels)
@@ -113,7 +131,7 @@ class Recording:
 
 
 @dataclass
-class MarkerRecording:
+class MarkerRecording(_Frames):
     """Marker trajectories.
 
     Attributes:
@@ -135,20 +153,17 @@ class MarkerRecording:
     def __post_init__(self) -> None:
         self.labels = [str(c) for c in self.labels]
         self.positions = np.asarray(self.positions, dtype=float)
-        if self.positions.ndim != 3 or self.positions.shape[1:] != (len(self.labels), 3):
-            raise InputError(
-                f"marker array of shape {self.positions.shape} does not match {len(self.labels)} labels",
-                path=self.source or None,
-            )
+        shape = self.positions.shape
+        _check(
+            self.positions.ndim == 3 and shape[1:] == (len(self.labels), 3),
+            f"marker array of shape {shape} does not match {len(self.labels)} labels",
+            self.source,
+        )
         self.rate_hz = float(self.rate_hz)
 
     @property
     def n_frames(self) -> int:
         return self.positions.shape[0]
-
-    @property
-    def time_s(self) -> np.ndarray:
-        return _times(self.start_time_s, self.n_frames, self.rate_hz)
 
     def index(self, label: str) -> int:
         return _row_of(self.labels, label, "marker", self.source)
@@ -159,7 +174,7 @@ class MarkerRecording:
 
 
 @dataclass
-class JointTrajectory:
+class JointTrajectory(_Frames):
     """Joint coordinates over time.
 
     Attributes:
@@ -181,20 +196,13 @@ class JointTrajectory:
     def __post_init__(self) -> None:
         self.names = [str(c) for c in self.names]
         self.values = np.atleast_2d(np.asarray(self.values, dtype=float))
-        if self.values.shape[0] != len(self.names):
-            raise InputError(
-                f"{len(self.names)} coordinate names for {self.values.shape[0]} rows",
-                path=self.source or None,
-            )
+        rows = self.values.shape[0]
+        _check(rows == len(self.names), f"{len(self.names)} coordinate names for {rows} rows", self.source)
         self.rate_hz = float(self.rate_hz)
 
     @property
     def n_frames(self) -> int:
         return self.values.shape[1]
-
-    @property
-    def time_s(self) -> np.ndarray:
-        return _times(self.start_time_s, self.n_frames, self.rate_hz)
 
     def index(self, name: str) -> int:
         return _row_of(self.names, name, "coordinate", self.source)

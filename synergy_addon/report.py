@@ -67,7 +67,7 @@ def _clean(value: Any) -> Any:
 
 def results_dict(result) -> dict[str, Any]:
     """The content of results.json as a dictionary."""
-    from .pipeline import PAPER_R2
+    from .solve.result import PAPER_R2
 
     params = {}
     for m in result.muscles:
@@ -412,7 +412,7 @@ def write_results(
 
 def r2_table(result) -> str:
     """The r^2 table of a solve beside the paper's (2-synergy model), as text."""
-    from .pipeline import PAPER_R2
+    from .solve.result import PAPER_R2
 
     paper = PAPER_R2["2-synergy"]
     names = {"parameters": "after parameters", "coefficients": "after C(t)", "raw": "raw synergies"}
