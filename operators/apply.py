@@ -24,8 +24,8 @@ from .body import (
     set_body_opacity,
     solid_view_attribute_colours,
 )
-from .safety import IdleOperator, guarded, idle, require
-from .solve import RESULTS, has_results
+from .safety import IdleOperator, guarded, require
+from .solve import RESULTS, RESULTS_STORED
 
 HAND = "hand_r"  # the throwing hand's segment
 
@@ -72,8 +72,7 @@ class SYNERGY_OT_build_character(IdleOperator, bpy.types.Operator):
     bl_idname = "synergy.build_character"
     bl_label = "Build Full-Body Character"
 
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         s = context.scene.synergy
         s.armature, s.body_mesh = None, None
         arm, body, skeleton, muscles = ensure_character(context, _result_muscles(context.scene))
@@ -336,19 +335,14 @@ def _is_release(label: str) -> bool:
     return label.lower().replace("_", " ").strip() == "ball release"
 
 
-class SYNERGY_OT_apply_result(bpy.types.Operator):
+class SYNERGY_OT_apply_result(IdleOperator, bpy.types.Operator):
     """Key every stage onto the character (one action and NLA track each), markers at the events, the ball"""
 
     bl_idname = "synergy.apply_result"
     bl_label = "Apply to Armature"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (RESULTS_STORED,)
 
-    @classmethod
-    def poll(cls, context):
-        return idle(cls) and has_results(cls, context.scene)
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         meta = store.meta(context.scene, RESULTS)
         chosen = context.scene.synergy.result_stage
         stage = chosen if chosen in meta["stages"] else meta["stages"][-1]

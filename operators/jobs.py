@@ -30,7 +30,7 @@ import bpy
 
 from ..synergy_addon.errors import Cancelled, SynergyError
 from ..synergy_addon.progress import CancelToken
-from .safety import error_sentence, refuse, set_message, transaction
+from .safety import IdleOperator, error_sentence, refuse, set_message, transaction
 
 __all__ = ["Job", "JobOperator", "Message", "active_job", "cancel_active", "error_sentence"]
 
@@ -162,8 +162,8 @@ def _set_job_state(context, job: Job | None) -> None:
         state.running, state.progress, state.stage, state.operator = True, job.fraction, job.stage, job.name
 
 
-class JobOperator:
-    """Mixin for operators whose work is long.
+class JobOperator(IdleOperator):
+    """Mixin for operators whose work is long (waiting, like any IdleOperator, for a running job).
 
     Subclasses implement:
       * ``prepare(context) -> work`` on the main thread: read properties,

@@ -16,7 +16,7 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 
 from ..synergy_addon.errors import InputError
-from .safety import guarded, idle, require
+from .safety import IdleOperator, guarded, require
 
 _ITEMS: list = []
 
@@ -67,21 +67,16 @@ class SYNERGY_OT_bone_map_save(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class SYNERGY_OT_bone_map_load(bpy.types.Operator):
+class SYNERGY_OT_bone_map_load(IdleOperator, bpy.types.Operator):
     """Fill the DoF table from a saved bone map (bones the armature lacks are left empty)"""
 
     bl_idname = "synergy.bone_map_load"
     bl_label = "Load Bone Map"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = ((lambda context: context.scene.synergy.armature is not None, "no armature to map"),)
 
     preset: EnumProperty(name="Preset", items=_preset_items, description="The saved bone map to load")
 
-    @classmethod
-    def poll(cls, context):
-        return idle(cls) and require(cls, context.scene.synergy.armature is not None, "no armature to map")
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         path = preset_folder() / f"{self.preset}.json"
         if self.preset == "NONE" or not path.is_file():
             raise InputError("no such bone map preset; save one first (Save Bone Map)", path=path)

@@ -36,6 +36,11 @@ COLORMAPS = {
         (1.0, (1.0, 0.85, 0.08, 1.0)),
     ),
 }
+# The maps the Results panel offers (the demo's map is the demo's own).
+COLORMAP_CHOICES = [
+    ("HEAT", "Heat", "Dark blue, yellow, red"),
+    ("GREY_RED", "Grey to red", "Grey at rest, red when active"),
+]
 
 
 def _defaults():
@@ -218,7 +223,11 @@ def _mesh_poll(self, obj) -> bool:
 
 
 class SYNERGY_PG_settings(bpy.types.PropertyGroup):
-    """Everything a solve needs that the user edits; saved with the scene."""
+    """Everything a solve needs that the user edits; saved with the scene.
+
+    The numbers and stages that start from the solver's defaults are declared
+    from the :data:`SOLVER_SETTINGS` table below, in their places among these.
+    """
 
     # Recording
     emg_path: StringProperty(name="EMG file", subtype="FILE_PATH", description="The imported raw EMG file")
@@ -247,56 +256,7 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
         items=_event_items,
         description="Event that ends each trial window (the same as the start: from one to the next)",
     )
-
-    # Processing (paper, Appendix A)
-    band_low_hz: FloatProperty(
-        name="Band-pass low (Hz)",
-        default=PROCESSING.band_low_hz,
-        min=0.0,
-        description="Lower edge of the band-pass (Hz)",
-    )
-    band_high_hz: FloatProperty(
-        name="Band-pass high (Hz)",
-        default=PROCESSING.band_high_hz,
-        min=0.0,
-        description="Upper edge of the band-pass (Hz)",
-    )
-    lowpass_hz: FloatProperty(
-        name="Low-pass (Hz)",
-        default=PROCESSING.lowpass_hz,
-        min=0.01,
-        description="Cut-off of the envelope's low-pass (Hz)",
-    )
-    resample_hz: FloatProperty(
-        name="Resample (Hz)",
-        default=PROCESSING.target_rate_hz or 100.0,
-        min=1.0,
-        description="Rate of the envelopes, the motion's rate (Hz)",
-    )
-
-    # Synergies
-    n_synergies: IntProperty(
-        name="N", default=SYNERGIES.n, min=0, description="Number of synergies (0: suggested by VAF)"
-    )
-    vaf_threshold: FloatProperty(
-        name="VAF threshold",
-        default=SYNERGIES.threshold,
-        min=0.0,
-        max=1.0,
-        description="Smallest variance accounted for that N = 0 accepts (0 to 1)",
-    )
-    restarts: IntProperty(
-        name="Restarts",
-        default=SYNERGIES.restarts,
-        min=1,
-        description="Seeded NMF restarts; the best is kept",
-    )
-    seed: IntProperty(
-        name="Seed",
-        default=SOLVER.seed,
-        min=0,
-        description="Seed of every random choice (same seed, same result)",
-    )
+    # (Processing and Synergies: SOLVER_SETTINGS)
 
     # Character
     armature: PointerProperty(
@@ -316,17 +276,7 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
         "the built-in armature and bakes every stage onto this rig's FK and spine controls, one NLA "
         "track each (empty: key the armature only)",
     )
-    height_m: FloatProperty(
-        name="Height",
-        default=SUBJECT.height_m,
-        min=0.5,
-        max=2.5,
-        unit="LENGTH",
-        description="Subject's height (m)",
-    )
-    mass_kg: FloatProperty(
-        name="Mass (kg)", default=SUBJECT.mass_kg, min=10.0, max=300.0, description="Subject's mass (kg)"
-    )
+    # (height and mass: SOLVER_SETTINGS)
     muscles: CollectionProperty(type=SYNERGY_PG_muscle, description="Muscle parameters")
     muscle_index: IntProperty(default=0, description="Selected muscle")
 
@@ -337,31 +287,7 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
         description="TOML config of the solve (empty: built from this scene)",
         update=_config_path_update,
     )
-    stage_raw: BoolProperty(
-        name="Raw synergies", default=True, description="Replay the recorded synergies as they are"
-    )
-    stage_parameters: BoolProperty(
-        name="Parameter optimisation",
-        default=True,
-        description="Fit the muscle parameters (the paper's eq. 7)",
-    )
-    stage_coefficients: BoolProperty(
-        name="C(t) optimisation and filter", default=True, description="Re-optimise the coefficients C(t)"
-    )
-    # Stage settings used when the config is built from the panels (a config
-    # file brings its own); defaults are the solver's.
-    parameter_evaluations: IntProperty(
-        name="Parameter evaluations",
-        default=SOLVER.parameter_evaluations,
-        min=1,
-        description="Budget of simulations of the parameter stage",
-    )
-    coefficient_iterations: IntProperty(
-        name="C(t) iterations",
-        default=SOLVER.coefficient_iterations,
-        min=1,
-        description="Iterations of the C(t) optimisation",
-    )
+    # (stages and their budgets: SOLVER_SETTINGS)
 
     # Results
     r2: CollectionProperty(type=SYNERGY_PG_r2, description="r^2 per DoF and stage")
@@ -397,14 +323,63 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     )
     colormap: EnumProperty(
         name="Colour map",
-        items=[
-            ("HEAT", "Heat", "Dark blue, yellow, red"),
-            ("GREY_RED", "Grey to red", "Grey at rest, red when active"),
-        ],
+        items=COLORMAP_CHOICES,
         default="HEAT",
         description="Colours of activation 0 to 1",
         update=_show_update,
     )
+
+
+# The settings a solve takes from the panels, each starting at the solver's
+# default: (attribute, property, label, default, limits, description), grouped
+# under the setting they follow in SYNERGY_PG_settings. The stage budgets are
+# used when the config is built from the panels (a config file brings its own).
+# fmt: off
+SOLVER_SETTINGS = {
+    "event_end": (  # Processing (paper, Appendix A), then Synergies
+        ("band_low_hz", FloatProperty, "Band-pass low (Hz)", PROCESSING.band_low_hz, {"min": 0.0}, "Lower edge of the band-pass (Hz)"),
+        ("band_high_hz", FloatProperty, "Band-pass high (Hz)", PROCESSING.band_high_hz, {"min": 0.0}, "Upper edge of the band-pass (Hz)"),
+        ("lowpass_hz", FloatProperty, "Low-pass (Hz)", PROCESSING.lowpass_hz, {"min": 0.01}, "Cut-off of the envelope's low-pass (Hz)"),
+        ("resample_hz", FloatProperty, "Resample (Hz)", PROCESSING.target_rate_hz or 100.0, {"min": 1.0}, "Rate of the envelopes, the motion's rate (Hz)"),
+        ("n_synergies", IntProperty, "N", SYNERGIES.n, {"min": 0}, "Number of synergies (0: suggested by VAF)"),
+        ("vaf_threshold", FloatProperty, "VAF threshold", SYNERGIES.threshold, {"min": 0.0, "max": 1.0}, "Smallest variance accounted for that N = 0 accepts (0 to 1)"),
+        ("restarts", IntProperty, "Restarts", SYNERGIES.restarts, {"min": 1}, "Seeded NMF restarts; the best is kept"),
+        ("seed", IntProperty, "Seed", SOLVER.seed, {"min": 0}, "Seed of every random choice (same seed, same result)"),
+    ),
+    "rigify_rig": (  # Character: the subject (metres shown in the scene's length unit)
+        ("height_m", FloatProperty, "Height", SUBJECT.height_m, {"min": 0.5, "max": 2.5, "unit": "LENGTH"}, "Subject's height (m)"),
+        ("mass_kg", FloatProperty, "Mass (kg)", SUBJECT.mass_kg, {"min": 10.0, "max": 300.0}, "Subject's mass (kg)"),
+    ),
+    "config_path": (  # Solve: the stages and their budgets
+        ("stage_raw", BoolProperty, "Raw synergies", "raw" in SOLVER.stages, {}, "Replay the recorded synergies as they are"),
+        ("stage_parameters", BoolProperty, "Parameter optimisation", "parameters" in SOLVER.stages, {}, "Fit the muscle parameters (the paper's eq. 7)"),
+        ("stage_coefficients", BoolProperty, "C(t) optimisation and filter", "coefficients" in SOLVER.stages, {}, "Re-optimise the coefficients C(t)"),
+        ("parameter_evaluations", IntProperty, "Parameter evaluations", SOLVER.parameter_evaluations, {"min": 1}, "Budget of simulations of the parameter stage"),
+        ("coefficient_iterations", IntProperty, "C(t) iterations", SOLVER.coefficient_iterations, {"min": 1}, "Iterations of the C(t) optimisation"),
+    ),
+}
+# fmt: on
+
+
+def _declare_settings(cls, groups: dict[str, tuple]) -> None:
+    """Declare the rows of ``groups`` as properties of ``cls``, each group right after its setting.
+
+    Blender registers a PropertyGroup's properties in the order of its
+    annotations, which is also the order an undo snapshot restores them in
+    (:mod:`.safety`), so each keeps its place among the settings.
+    """
+    declared = {}
+    for name, value in cls.__annotations__.items():
+        declared[name] = value
+        for attr, prop, label, default, limits, description in groups.get(name, ()):
+            declared[attr] = prop(name=label, default=default, description=description, **limits)
+    missing = set(groups) - set(cls.__annotations__)
+    if missing:
+        raise AttributeError(f"{cls.__name__} has no setting {sorted(missing)} to declare settings after")
+    cls.__annotations__ = declared
+
+
+_declare_settings(SYNERGY_PG_settings, SOLVER_SETTINGS)
 
 
 class SYNERGY_PG_job(bpy.types.PropertyGroup):

@@ -21,7 +21,7 @@ from bpy_extras.io_utils import ImportHelper
 from ..synergy_addon.errors import InputError
 from . import store
 from .recording_motion import SYNERGY_OT_import_markers, SYNERGY_OT_import_motion
-from .safety import IdleOperator, guarded, idle, refuse, require
+from .safety import IdleOperator, refuse
 
 EMG_EXTENSIONS = (".c3d", ".csv", ".txt", ".tsv", ".sto", ".mot", ".mat")
 # Raw EMG above this many samples stays in its file (the path is kept); the
@@ -217,20 +217,19 @@ def windows_from_events(events, start_label: str, end_label: str) -> list[tuple[
     return out
 
 
-class SYNERGY_OT_windows_from_events(bpy.types.Operator):
+class SYNERGY_OT_windows_from_events(IdleOperator, bpy.types.Operator):
     """Replace the trial windows by those the recording's events mark (From event to To event)"""
 
     bl_idname = "synergy.windows_from_events"
     bl_label = "Windows from Events"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (
+        (
+            lambda context: bool(store.meta(context.scene, "recording").get("events", [])),
+            "the recording has no events; add windows by hand",
+        ),
+    )
 
-    @classmethod
-    def poll(cls, context):
-        events = store.meta(context.scene, "recording").get("events", [])
-        return idle(cls) and require(cls, bool(events), "the recording has no events; add windows by hand")
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         settings = context.scene.synergy
         events = store.meta(context.scene, "recording").get("events", [])
         found = windows_from_events(events, settings.event_start, settings.event_end)
@@ -278,8 +277,7 @@ class SYNERGY_OT_import_emg(IdleOperator, bpy.types.Operator, ImportHelper):
             return self.execute(context)
         return super().invoke(context, event)
 
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         path = self.filepath
         if self.directory and len(self.files) and self.files[0].name:
             path = str(Path(self.directory) / self.files[0].name)
@@ -299,8 +297,7 @@ class SYNERGY_OT_window_add(IdleOperator, bpy.types.Operator):
     bl_idname = "synergy.window_add"
     bl_label = "Add Trial Window"
 
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         settings = context.scene.synergy
         duration = store.meta(context.scene, "recording")
         stop = duration["n_samples"] / duration["rate_hz"] if duration else 1.0
@@ -309,21 +306,16 @@ class SYNERGY_OT_window_add(IdleOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class SYNERGY_OT_window_remove(bpy.types.Operator):
+class SYNERGY_OT_window_remove(IdleOperator, bpy.types.Operator):
     """Remove the selected trial window"""
 
     bl_idname = "synergy.window_remove"
     bl_label = "Remove Trial Window"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (
+        (lambda context: len(context.scene.synergy.windows) > 0, "there is no trial window to remove"),
+    )
 
-    @classmethod
-    def poll(cls, context):
-        return idle(cls) and require(
-            cls, len(context.scene.synergy.windows) > 0, "there is no trial window to remove"
-        )
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         settings = context.scene.synergy
         settings.windows.remove(settings.window_index)
         settings.window_index = max(0, min(settings.window_index, len(settings.windows) - 1))

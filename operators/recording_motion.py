@@ -14,10 +14,16 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..synergy_addon.errors import InputError, SynergyError
 from .retarget import FPS_KEY, FRAME_START_KEY, RECORDING_KEY
-from .safety import IdleOperator, guarded, refuse
+from .safety import IdleOperator, refuse
 
 AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
 ARM_DOFS = ("shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r")
+
+
+def _axis_choice(name: str, auto: str, direction: str, description: str):
+    """An axis of the file: Auto (``auto`` says how it is found) or one of AXES pointing ``direction``."""
+    items = [("AUTO", "Auto", auto)] + [(a, a, f"{a} is {direction}") for a in AXES]
+    return EnumProperty(name=name, items=items, default="AUTO", description=description)
 
 
 def enable_addon(module: str) -> None:
@@ -43,19 +49,12 @@ class SYNERGY_OT_import_motion(IdleOperator, bpy.types.Operator, ImportHelper):
         soft_max=100.0,
         description="Metres per file unit (0: from the skeleton's standing height and the subject's height)",
     )
-    axis_up: EnumProperty(
-        name="Up",
-        items=[("AUTO", "Auto", "The axis the rest skeleton stands along")]
-        + [(a, a, f"{a} is up") for a in AXES],
-        default="AUTO",
-        description="The file's up axis",
-    )
-    axis_forward: EnumProperty(
-        name="Forward",
-        items=[("AUTO", "Auto", "X for a Z-up file, -Z for a Y-up one")]
-        + [(a, a, f"{a} is forward") for a in AXES],
-        default="AUTO",
-        description="The file's forward axis (the way the figure faces)",
+    axis_up: _axis_choice("Up", "The axis the rest skeleton stands along", "up", "The file's up axis")
+    axis_forward: _axis_choice(
+        "Forward",
+        "X for a Z-up file, -Z for a Y-up one",
+        "forward",
+        "The file's forward axis (the way the figure faces)",
     )
     frame_rate: EnumProperty(
         name="Frame rate",
@@ -72,8 +71,7 @@ class SYNERGY_OT_import_motion(IdleOperator, bpy.types.Operator, ImportHelper):
         for name in ("scale", "axis_up", "axis_forward", "frame_rate"):
             col.prop(self, name)
 
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         path = Path(bpy.path.abspath(self.filepath))
         ext = path.suffix.lower()
         if not path.is_file():
@@ -276,8 +274,7 @@ class SYNERGY_OT_import_markers(IdleOperator, bpy.types.Operator, ImportHelper):
 
     filter_glob: StringProperty(default="*.c3d;*.trc;*.csv", options={"HIDDEN"})
 
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         from ..synergy_addon.io import read_markers
 
         path = Path(bpy.path.abspath(self.filepath))

@@ -45,6 +45,12 @@ def bone_order(arm) -> list:
     return out
 
 
+def parent_indices(bones) -> list[int | None]:
+    """The place in ``bones`` (a :func:`bone_order`) of every bone's parent; None for a root."""
+    index = {b.name: i for i, b in enumerate(bones)}
+    return [None if b.parent is None else index[b.parent.name] for b in bones]
+
+
 def rest_bvh(arm, rate_hz: float = 100.0):
     """A one-frame :class:`BVHFile` of the armature's rest pose (armature space, identity rotations).
 
@@ -55,11 +61,9 @@ def rest_bvh(arm, rate_hz: float = 100.0):
     from ..synergy_addon.io.bvh import BVHFile, BVHJoint, guess_length_unit
 
     bones = bone_order(arm)
-    index = {b.name: i for i, b in enumerate(bones)}
     joints, col = [], 0
-    for b in bones:
+    for b, parent in zip(bones, parent_indices(bones)):
         head = np.array(b.head_local)
-        parent = None if b.parent is None else index[b.parent.name]
         offset = head if parent is None else head - np.array(bones[parent].head_local)
         chans = (["Xposition", "Yposition", "Zposition"] if parent is None else []) + [
             "Xrotation",
@@ -143,13 +147,11 @@ def rest_rotations(arm) -> np.ndarray:
 
 def globals_from_basis(arm, basis: np.ndarray) -> np.ndarray:
     """Rotation from rest ``G = G_parent Q B Q^T`` of every bone, (n_frames, n_bones, 3, 3)."""
-    bones = bone_order(arm)
-    index = {b.name: i for i, b in enumerate(bones)}
     Q = rest_rotations(arm)
     G = np.empty_like(basis)
-    for k, b in enumerate(bones):
+    for k, parent in enumerate(parent_indices(bone_order(arm))):
         local = Q[k] @ basis[:, k] @ Q[k].T
-        G[:, k] = local if b.parent is None else G[:, index[b.parent.name]] @ local
+        G[:, k] = local if parent is None else G[:, parent] @ local
     return G
 
 
@@ -178,7 +180,6 @@ def replace_dofs(
     bones below it keep their local rotations. Proximal joints go first.
     Raises InputError for a DoF whose bones are not mapped.
     """
-    from ..synergy_addon.errors import InputError
     from ..synergy_addon.io.bvh import euler_to_matrix, matrix_to_euler
     from ..synergy_addon.mocap.motion import _rest_frames, body_axes
 
@@ -189,18 +190,7 @@ def replace_dofs(
     index = {b.name: i for i, b in enumerate(bones)}
     groups: dict[tuple, dict[int, np.ndarray]] = {}
     for dof, values in q.items():
-        group = _group_of(dof, skeleton)
-        if group is None:
-            raise InputError(
-                f"DoF '{dof}' is not a joint of the decomposition; it cannot be keyed on '{arm.name}'"
-            )
-        rank, child, parent, order, slot = group
-        for seg in (child, parent):
-            if seg not in mapping:
-                raise InputError(
-                    f"no bone of '{arm.name}' is mapped to segment '{seg}' (needed for '{dof}'); "
-                    "pick it in the DoF table (Recording panel)"
-                )
+        rank, child, parent, order, slot = _mapped_group(arm, dof, skeleton, mapping)
         axis = np.asarray(skeleton.dof(dof).axis)
         groups.setdefault((rank, child, parent, order), {})[slot] = np.asarray(values) * np.sign(
             axis[np.abs(axis).argmax()]
@@ -224,22 +214,28 @@ def replace_dofs(
 
 def replace_dofs_check(arm, dof_bones: dict[str, str], skeleton, dofs) -> dict[str, str]:
     """The segment mapping, or InputError for a DoF whose joint has no mapped bones (nothing is written)."""
-    from ..synergy_addon.errors import InputError
-
     mapping = segment_mapping(arm, dof_bones, skeleton)
     for dof in dofs:
-        group = _group_of(dof, skeleton)
-        if group is None:
-            raise InputError(
-                f"DoF '{dof}' is not a joint of the decomposition; it cannot be keyed on '{arm.name}'"
-            )
-        for seg in group[1:3]:
-            if seg not in mapping:
-                raise InputError(
-                    f"no bone of '{arm.name}' is mapped to segment '{seg}' (needed for '{dof}'); "
-                    "pick it in the DoF table (Recording panel)"
-                )
+        _mapped_group(arm, dof, skeleton, mapping)
     return mapping
+
+
+def _mapped_group(arm, dof: str, skeleton, mapping: dict[str, str]):
+    """:func:`_group_of` the DoF, or InputError when it has none or a segment of its joint has no bone."""
+    from ..synergy_addon.errors import InputError
+
+    group = _group_of(dof, skeleton)
+    if group is None:
+        raise InputError(
+            f"DoF '{dof}' is not a joint of the decomposition; it cannot be keyed on '{arm.name}'"
+        )
+    for seg in group[1:3]:  # the child and the parent segment
+        if seg not in mapping:
+            raise InputError(
+                f"no bone of '{arm.name}' is mapped to segment '{seg}' (needed for '{dof}'); "
+                "pick it in the DoF table (Recording panel)"
+            )
+    return group
 
 
 def _descendants(bones, index, k: int) -> list[int]:
@@ -252,12 +248,10 @@ def _descendants(bones, index, k: int) -> list[int]:
 
 def basis_from_globals(arm, G: np.ndarray) -> np.ndarray:
     """Inverse of :func:`globals_from_basis`: ``B = Q^T G_parent^T G Q``."""
-    bones = bone_order(arm)
-    index = {b.name: i for i, b in enumerate(bones)}
     Q = rest_rotations(arm)
     B = np.empty_like(G)
-    for k, b in enumerate(bones):
-        local = G[:, k] if b.parent is None else np.swapaxes(G[:, index[b.parent.name]], 1, 2) @ G[:, k]
+    for k, parent in enumerate(parent_indices(bone_order(arm))):
+        local = G[:, k] if parent is None else np.swapaxes(G[:, parent], 1, 2) @ G[:, k]
         B[:, k] = Q[k].T @ local @ Q[k]
     return B
 

@@ -8,7 +8,8 @@ and puts it back when the body raises; :func:`guarded` wraps an operator's
 solver's :class:`~synergy_addon.errors.SynergyError` as it is, anything else
 as "unexpected ..." with the traceback on the console). The last refusal is
 also kept on the window manager (``synergy_job.message``) so the panel shows
-it until the next run.
+it until the next run. :class:`IdleOperator` gives a scene-changing operator
+all of it: the poll with its reasons, undo and the guard.
 """
 
 from __future__ import annotations
@@ -55,21 +56,6 @@ def require(cls, ok: bool, message: str) -> bool:
 def idle(cls) -> bool:
     """No solver job is running (every scene-changing operator waits for it)."""
     return require(cls, not job_running(), "a solver job is running; wait for it or press Cancel")
-
-
-class IdleOperator:
-    """Mixin for an operator that changes the scene and only waits for a running job.
-
-    ``class Foo(IdleOperator, bpy.types.Operator)``: registered with undo, and
-    greyed out (with the reason) while a solver job runs. An operator with more
-    conditions writes its own ``poll`` and starts it with ``idle(cls) and ...``.
-    """
-
-    bl_options = {"REGISTER", "UNDO"}
-
-    @classmethod
-    def poll(cls, context):
-        return idle(cls)
 
 
 def set_message(context, text: str) -> None:
@@ -209,6 +195,34 @@ def guarded(execute):
             return refuse(self, context, error_sentence(exc))
 
     return wrapper
+
+
+class IdleOperator:
+    """Mixin for an operator that changes the scene and waits for a running job.
+
+    ``class Foo(IdleOperator, bpy.types.Operator)``: registered with undo,
+    greyed out (with the reason) while a solver job runs, and its ``run``
+    executed :func:`guarded` (in a transaction; a failure is one report
+    sentence and leaves the scene as it was). ``requires`` holds the
+    operator's own conditions, ``(test(context) -> bool, reason)`` pairs
+    checked in order after that one; the first that fails is the reason
+    Blender shows on the greyed button.
+    """
+
+    bl_options = {"REGISTER", "UNDO"}
+    requires: tuple = ()
+
+    @classmethod
+    def poll(cls, context):
+        return idle(cls) and all(require(cls, test(context), reason) for test, reason in cls.requires)
+
+    @guarded
+    def execute(self, context):
+        return self.run(context)
+
+    def run(self, context) -> set[str]:  # pragma: no cover - abstract
+        """The operator's work (main thread): ``{"FINISHED"}``, or :func:`refuse`'s ``{"CANCELLED"}``."""
+        raise NotImplementedError
 
 
 class _Refused(Exception):

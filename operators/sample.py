@@ -18,7 +18,7 @@ from pathlib import Path
 import bpy
 
 from .recording import import_emg_file
-from .safety import guarded, idle, require
+from .safety import IdleOperator
 
 ROOT = Path(__file__).resolve().parents[1]
 # The configs the button loads, the first that exists: the zip's cut, then a source checkout's sample.
@@ -63,19 +63,14 @@ def load_sample(context, config_path: Path) -> str:
     )
 
 
-class SYNERGY_OT_load_sample(bpy.types.Operator):
+class SYNERGY_OT_load_sample(IdleOperator, bpy.types.Operator):
     """Load the generated throwing sample that comes with the extension (raw EMG, motion and a solve config of a few throws) into this scene; then press Run in the Solve panel"""
 
     bl_idname = "synergy.load_sample"
     bl_label = "Load Sample"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = ((lambda context: sample_config() is not None, NO_SAMPLE),)
 
-    @classmethod
-    def poll(cls, context):
-        return idle(cls) and require(cls, sample_config() is not None, NO_SAMPLE)
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         self.report({"INFO"}, load_sample(context, sample_config()))
         return {"FINISHED"}
 

@@ -20,16 +20,15 @@ from ..synergy_addon.errors import InputError, SynergyError, SynergyWarning
 from . import store
 from .jobs import JobOperator
 from .recording import windows_array
-from .safety import guarded, idle, refuse, require
+from .safety import IdleOperator, guarded, refuse, require
 from .timeline import recording_events
 
 RESULTS = "results"
 NO_RESULTS = "no results in this scene; run the solve first (Solve panel)"
 
 
-def has_results(cls, scene) -> bool:
-    """``poll`` helper: the scene holds a solve's results (else the reason on the greyed button)."""
-    return require(cls, store.has(scene, RESULTS), NO_RESULTS)
+# an ``IdleOperator.requires`` entry: the scene holds a solve's results
+RESULTS_STORED = (lambda context: store.has(context.scene, RESULTS), NO_RESULTS)
 
 
 # ----------------------------------------------------------------------------- config
@@ -347,17 +346,13 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
 
     bl_idname = "synergy.solve"
     bl_label = "Run Solve"
-    bl_options = {"REGISTER", "UNDO"}
-    job_name = "Solve"
-
-    @classmethod
-    def poll(cls, context):
-        s = context.scene.synergy
-        return idle(cls) and require(
-            cls,
-            bool(s.config_path or s.emg_path),
+    requires = (
+        (
+            lambda context: bool(context.scene.synergy.config_path or context.scene.synergy.emg_path),
             "no EMG recording and no config file; import EMG (Recording panel) or choose a config",
-        )
+        ),
+    )
+    job_name = "Solve"
 
     report_dir: StringProperty(
         name="Report Folder",
@@ -387,21 +382,18 @@ class SYNERGY_OT_solve(JobOperator, bpy.types.Operator):
 # ----------------------------------------------------------------------------- export
 
 
-class SYNERGY_OT_export_results(bpy.types.Operator, ExportHelper):
+class SYNERGY_OT_export_results(IdleOperator, bpy.types.Operator, ExportHelper):
     """Export the MuJoCo model (MJCF), activations as CSV and OpenSim .sto, and results.json"""
 
     bl_idname = "synergy.export_results"
     bl_label = "Export Results"
+    bl_options = set()  # it writes files, not the scene: no undo step, not registered for redo
+    requires = (RESULTS_STORED,)
     filename_ext = ""
     use_filter_folder = True
     filepath: StringProperty(subtype="DIR_PATH")
 
-    @classmethod
-    def poll(cls, context):
-        return idle(cls) and has_results(cls, context.scene)
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         from ..synergy_addon.io._files import write_text_atomic
         from ..synergy_addon.io.opensim import write_sto
         from ..synergy_addon.recording import Recording

@@ -11,7 +11,6 @@ from ..synergy_addon.errors import InputError
 from . import store
 from .jobs import JobOperator
 from .recording import load_recording, windows_array
-from .safety import idle, require
 
 
 @dataclass
@@ -162,21 +161,17 @@ class SYNERGY_OT_extract(JobOperator, bpy.types.Operator):
 
     bl_idname = "synergy.extract"
     bl_label = "Extract Synergies"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (
+        (
+            lambda context: store.has(context.scene, "recording"),
+            "no EMG recording; import one first (Import EMG)",
+        ),
+        (
+            lambda context: any(c.use for c in context.scene.synergy.channels),
+            "no EMG channel is ticked in the Recording panel",
+        ),
+    )
     job_name = "Extract synergies"
-
-    @classmethod
-    def poll(cls, context):
-        scene = context.scene
-        return (
-            idle(cls)
-            and require(cls, store.has(scene, "recording"), "no EMG recording; import one first (Import EMG)")
-            and require(
-                cls,
-                any(c.use for c in scene.synergy.channels),
-                "no EMG channel is ticked in the Recording panel",
-            )
-        )
 
     def prepare(self, context):
         scene = context.scene

@@ -28,7 +28,7 @@ from bpy.props import FloatProperty, PointerProperty, StringProperty
 from ..synergy_addon.errors import Cancelled, InputError
 from . import activation, animation, curves
 from .jobs import JobOperator
-from .safety import guarded, idle, require
+from .safety import IdleOperator
 
 BALL = "Synergy Throw Ball"
 RELEASE_MARKER = "Throw release"
@@ -66,6 +66,11 @@ class SYNERGY_PG_throw(bpy.types.PropertyGroup):
     @classmethod
     def unregister(cls):
         del bpy.types.Scene.synergy_throw
+
+
+def _throw_setting(context, field: str):
+    """A field of the scene's Throw at Target settings (None while they are not registered)."""
+    return getattr(getattr(context.scene, "synergy_throw", None), field, None)
 
 
 def solve_folder(settings) -> str:
@@ -224,16 +229,11 @@ class SYNERGY_OT_throw_at_target(JobOperator, bpy.types.Operator):
 
     bl_idname = "synergy.throw_at_target"
     bl_label = "Throw at Target"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (
+        (lambda context: _throw_setting(context, "target") is not None, "choose a target object first"),
+    )
     job_name = "Throw"
     _target_name = ""
-
-    @classmethod
-    def poll(cls, context):
-        t = getattr(context.scene, "synergy_throw", None)
-        return idle(cls) and require(
-            cls, t is not None and t.target is not None, "choose a target object first"
-        )
 
     def prepare(self, context):
         from .solve import config_from_scene
@@ -315,22 +315,16 @@ def resimulate_scene(context) -> tuple[np.ndarray, float]:
     return landing, t.landing_error_m
 
 
-class SYNERGY_OT_throw_resimulate(bpy.types.Operator):
+class SYNERGY_OT_throw_resimulate(IdleOperator, bpy.types.Operator):
     """Run the character forward again from the C(t) curves of the Synergies Empty (edit them in the Graph Editor)"""
 
     bl_idname = "synergy.throw_resimulate"
     bl_label = "Re-simulate"
-    bl_options = {"REGISTER", "UNDO"}
+    requires = (
+        (lambda context: bool(_throw_setting(context, "plan")), "no throw yet; press Throw at Target first"),
+    )
 
-    @classmethod
-    def poll(cls, context):
-        t = getattr(context.scene, "synergy_throw", None)
-        return idle(cls) and require(
-            cls, t is not None and bool(t.plan), "no throw yet; press Throw at Target first"
-        )
-
-    @guarded
-    def execute(self, context):
+    def run(self, context):
         landing, error = resimulate_scene(context)
         self.report(
             {"INFO"},

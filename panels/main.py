@@ -2,40 +2,19 @@
 
 from __future__ import annotations
 
-import json
-
 import bpy
 
-STORE = "synergy_store"
-
-
-def stored_meta(scene, key: str) -> dict:
-    """Metadata an operator stored (panels only read it)."""
-    root = scene.get(STORE)
-    if root is None or key not in root:
-        return {}
-    return json.loads(root[key]["meta"])
-
-
-def stored_array(scene, key: str, name: str) -> list[float]:
-    root = scene.get(STORE)
-    if root is None or key not in root or name not in root[key]:
-        return []
-    n = 1
-    for s in root[key][f"{name}.shape"]:
-        n *= int(s)
-    return list(root[key][name])[:n]
-
-
-def op(layout, idname: str, **kwargs):
-    """An operator button, or a greyed label while the operator is not registered."""
-    module, _, name = idname.partition(".")
-    if not hasattr(bpy.types, f"{module.upper()}_OT_{name}"):
-        row = layout.row()
-        row.enabled = False
-        row.label(text=kwargs.get("text", idname), icon=kwargs.get("icon", "NONE"))
-        return None
-    return layout.operator(idname, **kwargs)
+from .common import (
+    SidebarPanel,
+    job_bar,
+    op,
+    prop_column,
+    prop_row,
+    running_job,
+    stored_array,
+    stored_meta,
+    wrap,
+)
 
 
 class SYNERGY_UL_channels(bpy.types.UIList):
@@ -99,50 +78,27 @@ class SYNERGY_UL_r2(bpy.types.UIList):
         )
 
 
-class _Base:
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Synergy"
-
-
-def _job_bar(layout, job, text: str = "") -> None:
-    row = layout.row(align=True)
-    row.progress(factor=job.progress, type="BAR", text=f"{job.stage} {100 * job.progress:.0f} %")
-    row.operator("synergy.cancel_job", text=text, icon="CANCEL")
-
-
-class SYNERGY_PT_main(_Base, bpy.types.Panel):
+class SYNERGY_PT_main(SidebarPanel, bpy.types.Panel):
     bl_label = "Synergy Control"
     bl_idname = "SYNERGY_PT_main"
 
     def draw(self, context):
         layout = self.layout
-        job = getattr(context.window_manager, "synergy_job", None)
-        if job is not None and job.running:
-            _job_bar(layout, job)
+        job = running_job(context)
+        if job is not None:
+            job_bar(layout, job)
         else:
             layout.label(text="Recording > Synergies > Character > Solve > Results")
         # the generated throwing sample bundled with the extension: something to solve at once
         op(layout, "synergy.load_sample", text="Load Sample", icon="PACKAGE")
-        if job is not None and job.message:
+        state = getattr(context.window_manager, "synergy_job", None)
+        if state is not None and state.message:
             box = layout.box()
-            for k, line in enumerate(_wrap(job.message, 48)):
+            for k, line in enumerate(wrap(state.message, 48)):
                 box.label(text=line, icon="ERROR" if k == 0 else "BLANK1")
 
 
-def _wrap(text: str, width: int) -> list[str]:
-    """Lines of at most ``width`` characters (panels do not wrap labels)."""
-    lines, line = [], ""
-    for word in text.split():
-        if line and len(line) + 1 + len(word) > width:
-            lines.append(line)
-            line = word
-        else:
-            line = f"{line} {word}".strip()
-    return lines + ([line] if line else [])
-
-
-class SYNERGY_PT_recording(_Base, bpy.types.Panel):
+class SYNERGY_PT_recording(SidebarPanel, bpy.types.Panel):
     bl_label = "Recording"
     bl_idname = "SYNERGY_PT_recording"
     bl_parent_id = "SYNERGY_PT_main"
@@ -184,33 +140,26 @@ class SYNERGY_PT_recording(_Base, bpy.types.Panel):
         layout.prop(s, "replay_window")
 
 
-class SYNERGY_PT_processing(_Base, bpy.types.Panel):
+class SYNERGY_PT_processing(SidebarPanel, bpy.types.Panel):
     bl_label = "EMG Processing"
     bl_parent_id = "SYNERGY_PT_recording"
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        s = context.scene.synergy
-        col = self.layout.column(align=True)
-        col.prop(s, "band_low_hz")
-        col.prop(s, "band_high_hz")
-        col.prop(s, "lowpass_hz")
-        col.prop(s, "resample_hz")
+        prop_column(
+            self.layout, context.scene.synergy, "band_low_hz", "band_high_hz", "lowpass_hz", "resample_hz"
+        )
 
 
-class SYNERGY_PT_synergies(_Base, bpy.types.Panel):
+class SYNERGY_PT_synergies(SidebarPanel, bpy.types.Panel):
     bl_label = "Synergies"
     bl_parent_id = "SYNERGY_PT_main"
 
     def draw(self, context):
         layout = self.layout
         s = context.scene.synergy
-        row = layout.row(align=True)
-        row.prop(s, "n_synergies")
-        row.prop(s, "vaf_threshold")
-        row = layout.row(align=True)
-        row.prop(s, "restarts")
-        row.prop(s, "seed")
+        prop_row(layout, s, "n_synergies", "vaf_threshold")
+        prop_row(layout, s, "restarts", "seed")
         layout.operator("synergy.extract", icon="PLAY")
         meta = stored_meta(context.scene, "synergies")
         if not meta:
@@ -238,7 +187,7 @@ def _is_rigify(obj) -> bool:
     return is_rigify(obj)
 
 
-class SYNERGY_PT_character(_Base, bpy.types.Panel):
+class SYNERGY_PT_character(SidebarPanel, bpy.types.Panel):
     bl_label = "Character"
     bl_idname = "SYNERGY_PT_character"
     bl_parent_id = "SYNERGY_PT_main"
@@ -251,13 +200,11 @@ class SYNERGY_PT_character(_Base, bpy.types.Panel):
         if s.rigify_rig is not None and not _is_rigify(s.rigify_rig):
             layout.label(text="Not a Rigify rig of the built-in armature", icon="ERROR")
         layout.prop(s, "body_mesh")
-        row = layout.row(align=True)
-        row.prop(s, "height_m")
-        row.prop(s, "mass_kg")
+        prop_row(layout, s, "height_m", "mass_kg")
         op(layout, "synergy.build_character", text="Build Full-Body Character", icon="OUTLINER_OB_ARMATURE")
 
 
-class SYNERGY_PT_muscles(_Base, bpy.types.Panel):
+class SYNERGY_PT_muscles(SidebarPanel, bpy.types.Panel):
     bl_label = "Muscle Parameters"
     bl_parent_id = "SYNERGY_PT_character"
     bl_options = {"DEFAULT_CLOSED"}
@@ -272,10 +219,7 @@ class SYNERGY_PT_muscles(_Base, bpy.types.Panel):
         layout.template_list("SYNERGY_UL_muscles", "", s, "muscles", s, "muscle_index", rows=4)
         if 0 <= s.muscle_index < len(s.muscles):
             m = s.muscles[s.muscle_index]
-            col = layout.column(align=True)
-            col.prop(m, "max_isometric_force")
-            col.prop(m, "optimal_fiber_length")
-            col.prop(m, "tendon_slack_length")
+            col = prop_column(layout, m, "max_isometric_force", "optimal_fiber_length", "tendon_slack_length")
             if m.optimised:
                 col.label(
                     text=f"Optimised: F max {m.max_isometric_force_opt:.1f} N, "
@@ -283,7 +227,7 @@ class SYNERGY_PT_muscles(_Base, bpy.types.Panel):
                 )
 
 
-class SYNERGY_PT_solve(_Base, bpy.types.Panel):
+class SYNERGY_PT_solve(SidebarPanel, bpy.types.Panel):
     bl_label = "Solve"
     bl_idname = "SYNERGY_PT_solve"
     bl_parent_id = "SYNERGY_PT_main"
@@ -292,18 +236,15 @@ class SYNERGY_PT_solve(_Base, bpy.types.Panel):
         layout = self.layout
         s = context.scene.synergy
         layout.prop(s, "config_path")
-        col = layout.column(align=True)
-        col.prop(s, "stage_raw")
-        col.prop(s, "stage_parameters")
-        col.prop(s, "stage_coefficients")
-        job = getattr(context.window_manager, "synergy_job", None)
-        if job is not None and job.running:
-            _job_bar(layout, job, text="Cancel")
+        prop_column(layout, s, "stage_raw", "stage_parameters", "stage_coefficients")
+        job = running_job(context)
+        if job is not None:
+            job_bar(layout, job, text="Cancel")
         else:
             op(layout, "synergy.solve", text="Run", icon="PLAY")
 
 
-class SYNERGY_PT_solver_settings(_Base, bpy.types.Panel):
+class SYNERGY_PT_solver_settings(SidebarPanel, bpy.types.Panel):
     bl_label = "Optimiser Settings"
     bl_parent_id = "SYNERGY_PT_solve"
     bl_options = {"DEFAULT_CLOSED"}
@@ -314,12 +255,10 @@ class SYNERGY_PT_solver_settings(_Base, bpy.types.Panel):
         if s.config_path:
             layout.label(text="From the config file")
             return
-        col = layout.column(align=True)
-        col.prop(s, "parameter_evaluations")
-        col.prop(s, "coefficient_iterations")
+        prop_column(layout, s, "parameter_evaluations", "coefficient_iterations")
 
 
-class SYNERGY_PT_results(_Base, bpy.types.Panel):
+class SYNERGY_PT_results(SidebarPanel, bpy.types.Panel):
     bl_label = "Results"
     bl_idname = "SYNERGY_PT_results"
     bl_parent_id = "SYNERGY_PT_main"
@@ -351,7 +290,7 @@ class SYNERGY_PT_results(_Base, bpy.types.Panel):
             layout.label(text="activation 0 (left) to 1 (right)")
 
 
-class SYNERGY_PT_export(_Base, bpy.types.Panel):
+class SYNERGY_PT_export(SidebarPanel, bpy.types.Panel):
     bl_label = "Export"
     bl_parent_id = "SYNERGY_PT_results"
     bl_options = {"DEFAULT_CLOSED"}

@@ -54,7 +54,12 @@ def test_solver_defaults_are_the_stages_own():
 
 
 def _panel_defaults() -> dict[str, object]:
-    """Property name -> its ``default=`` expression in operators/properties.py (read, not imported)."""
+    """Property name -> its default expression in operators/properties.py (read, not imported).
+
+    A property declared as an annotation gives its ``default=``; a row of the
+    SOLVER_SETTINGS table, (attribute, property, label, default, limits,
+    description), gives its fourth column.
+    """
     import ast
 
     tree = ast.parse((Path(__file__).parents[1] / "operators" / "properties.py").read_text(encoding="utf-8"))
@@ -68,6 +73,12 @@ def _panel_defaults() -> dict[str, object]:
             for kw in node.annotation.keywords:
                 if kw.arg == "default":
                     out[node.target.id] = kw.value
+        elif isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "SOLVER_SETTINGS" for t in node.targets
+        ):
+            for group in node.value.values:
+                for row in group.elts:
+                    out[row.elts[0].value] = row.elts[3]
     return out
 
 
