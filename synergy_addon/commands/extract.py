@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SynergyWarning
+from ..logs import get_logger
 from ..outputs import MANIFEST, OutputFolder, reserve
 from ..progress import TerminalProgress, no_progress
 from ..recording import Recording
@@ -43,6 +44,8 @@ FORMAT = "synergy-control/synergies"
 FORMAT_VERSION = 1
 
 INPUT_KINDS = tuple(k.value for k in InputKind)
+
+log = get_logger(__name__)
 
 
 def extract(
@@ -410,6 +413,7 @@ def _read_extract_write(args: argparse.Namespace, out, settings, windows, option
             input_kind=args.input,
             progress=progress,
         )
+        log.info("writing the outputs into %s", Path(out).resolve())
         path = write_outputs(result, out, input_file=str(args.file), plots=not args.no_plots)
     finally:
         if bar is not None:

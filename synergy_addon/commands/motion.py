@@ -24,7 +24,11 @@ import tempfile
 from pathlib import Path
 
 from ..errors import InputError
+from ..logs import get_logger
+from ..mocap.pelvis import HIP_JOINT_CENTRES
 from ..outputs import add_to_folder, reserve
+
+log = get_logger(__name__)
 
 NAME = "motion"
 HELP = "Motion capture (BVH, C3D, TRC, MOT) to the model's joint angles (.mot and CSV), with calibrated IK."
@@ -63,6 +67,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="calibration: pull of the marker offsets to the template (default 0.1; lower trusts the "
         "markers more, e.g. 0.01 when the segment lengths differ much from the skeleton's)",
     )
+    parser.add_argument(
+        "--hip-joint-centre",
+        choices=HIP_JOINT_CENTRES,
+        help="calibration: davis places the hip centres from the pelvis markers (LASI, RASI, LPSI, RPSI) by "
+        "Plug-in Gait's regression and holds them; template fits the template's (default: the marker "
+        "set's [model] hip_joint_centre, else template)",
+    )
+
+
+# the options of run() passed on to read_motion_any: (its keyword, the argparse dest)
+READ_OPTIONS = (
+    ("static", "static"),
+    ("lab_frame", "lab_frame"),
+    ("max_gap_s", "max_gap"),
+    ("allow_missing", "allow_missing"),
+    ("offset_stiffness", "offset_stiffness"),
+    ("hip_joint_centre", "hip_joint_centre"),
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,17 +98,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         # the folder is checked and locked before the work: the outputs are about twice the input
         with reserve(out, need_bytes=2 * path.stat().st_size + 1024**2):
-            files, summary = convert(
-                path,
-                markers=args.markers,
-                static=args.static,
-                lab_frame=args.lab_frame,
-                height_m=args.height,
-                max_gap_s=args.max_gap,
-                allow_missing=args.allow_missing,
-                offset_stiffness=args.offset_stiffness,
-                progress=progress,
-            )
+            options = {key: getattr(args, dest) for key, dest in READ_OPTIONS}
+            files, summary = convert(path, args.markers, args.height, progress, **options)
+            log.info("writing %d file(s) into %s", len(files), out)
             written = add_to_folder(out, files)
     finally:
         progress.close()
@@ -97,17 +111,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def convert(
-    path: Path,
-    markers: str | None = None,
-    static: str | None = None,
-    lab_frame: str | None = None,
-    height_m: float = 1.86,
-    max_gap_s: float = 0.1,
-    allow_missing: bool = False,
-    progress=None,
-    offset_stiffness: float = 0.1,
+    path: Path, markers: str | None = None, height_m: float = 1.86, progress=None, **options
 ) -> tuple[dict[str, bytes], str]:
-    """Convert ``path`` to the model's coordinates; returns {file name: content} and a text summary."""
+    """Convert ``path`` to the model's coordinates; returns {file name: content} and a text summary.
+
+    ``markers``: the marker set (marker input) or the bone mapping (BVH); ``height_m``: the
+    subject's height for the skeleton; ``options``: keywords of
+    :func:`~synergy_addon.mocap.reader.read_motion_any` (``static``, ``lab_frame``, ``max_gap_s``,
+    ``allow_missing``, ``offset_stiffness``, ``hip_joint_centre``).
+    """
     from ..character.skeleton import build_skeleton
     from ..io._files import read_text
     from ..io.opensim import write_mot
@@ -119,17 +131,14 @@ def convert(
     path = Path(path)
     skeleton = build_skeleton(height_m=height_m)
     is_bvh = path.suffix.lower() == ".bvh"
+    log.info("skeleton of a %.2f m subject", height_m)
     traj, report = read_motion_any(
         path,
         marker_set=None if is_bvh else markers,
-        static=static,
         skeleton=skeleton,
         mapping=markers if is_bvh else None,
-        lab_frame=lab_frame,
-        max_gap_s=max_gap_s,
-        allow_missing=allow_missing,
-        offset_stiffness=offset_stiffness,
         progress=progress,
+        **options,
     )
     stem = path.stem
     outputs: dict[str, bytes] = {}

@@ -38,6 +38,7 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
+from ..logs import get_logger
 from ..recording import JointTrajectory, MarkerRecording, Recording
 from .c3d import C3DFile, read_c3d, unit_to_volts
 from .c3d_write import write_c3d
@@ -57,6 +58,8 @@ __all__ = [
     "short_name",
     "write_c3d",
 ]
+
+log = get_logger(__name__)
 
 
 def _sniff(path: Path) -> str:
@@ -151,6 +154,26 @@ def read_emg(
             f"options here: {', '.join(sorted(allowed)) or 'none'}",
             path=path,
         )
+    rec, descriptions = _read_channels(path, kind, rate_hz, time_column, options)
+    if rate_hz is not None and kind in ("c3d", "nexus") and abs(rec.rate_hz - rate_hz) > 1e-6 * rec.rate_hz:
+        raise InputError(
+            f"the file is sampled at {rec.rate_hz:g} Hz but {rate_hz:g} Hz was given; leave the rate out "
+            "(the file's own rate is used) or check that this is the right file",
+            path=path,
+        )
+    log.info("%s: %d channel(s) at %g Hz, read as %s", path, len(rec.channels), rec.rate_hz, kind)
+    by_label = kind in ("c3d", "nexus")
+    from ..synergies.channels import relabel_units, screen_channels
+
+    # the samples are volts now: say so; channels picked automatically are screened for quality
+    out = relabel_units(pick_emg_channels(rec, descriptions, channels, by_label=by_label, copy=False))
+    return screen_channels(out)[0] if channels is None else out
+
+
+def _read_channels(
+    path: Path, kind: str, rate_hz, time_column, options: dict
+) -> tuple[Recording, list | None]:
+    """The channels of the file by the reader of ``kind``, and their descriptions where the format has them."""
     if kind == "c3d":
         c3d = read_c3d(path)
         if c3d.analogs is None:
@@ -177,18 +200,7 @@ def read_emg(
 
         rec = read_plain_csv(path, rate_hz=rate_hz, time_column=time_column, **options)
         descriptions = None
-    if rate_hz is not None and kind in ("c3d", "nexus") and abs(rec.rate_hz - rate_hz) > 1e-6 * rec.rate_hz:
-        raise InputError(
-            f"the file is sampled at {rec.rate_hz:g} Hz but {rate_hz:g} Hz was given; leave the rate out "
-            "(the file's own rate is used) or check that this is the right file",
-            path=path,
-        )
-    by_label = kind in ("c3d", "nexus")
-    from ..synergies.channels import relabel_units, screen_channels
-
-    # the samples are volts now: say so; channels picked automatically are screened for quality
-    out = relabel_units(pick_emg_channels(rec, descriptions, channels, by_label=by_label, copy=False))
-    return screen_channels(out)[0] if channels is None else out
+    return rec, descriptions
 
 
 def read_markers(path: str | os.PathLike) -> MarkerRecording:
@@ -196,6 +208,14 @@ def read_markers(path: str | os.PathLike) -> MarkerRecording:
     path = Path(path)
     if not path.is_file():
         raise InputError("no such file; check the path", path=path)
+    markers = _read_marker_file(path)
+    log.info(
+        "%s: %d marker(s), %d frame(s) at %g Hz", path, len(markers.labels), markers.n_frames, markers.rate_hz
+    )
+    return markers
+
+
+def _read_marker_file(path: Path) -> MarkerRecording:
     ext = path.suffix.lower()
     if ext == ".trc":
         from .opensim import read_trc

@@ -15,8 +15,11 @@ import warnings
 import numpy as np
 
 from ..errors import InputError, SynergyWarning, nearest, unknown_name_message
+from ..logs import get_logger
 from ..recording import Recording
 from .c3d import unit_to_volts
+
+log = get_logger(__name__)
 
 # Stems of muscle names (full or abbreviated) that mark a channel as EMG when
 # a word of its label starts with one of them.
@@ -235,9 +238,12 @@ def _requested_rows(rec: Recording, channels, descriptions: list[str], shorts: l
 
 def _emg_rows(rec: Recording, descriptions: list[str], by_label: bool, notes: list[str]) -> list[int]:
     """Rows of the channels that look like EMG (all with ``by_label`` False), unused slots skipped."""
+    rule = "every column of the file"
     if by_label:
+        rule = "their labels ('EMG' or a muscle name)"
         rows = [i for i, c in enumerate(rec.channels) if is_emg_label(c, descriptions[i])]
         if not rows:
+            rule = "their descriptions ('EMG'; no label looks like EMG)"
             rows = [
                 i
                 for i, c in enumerate(rec.channels)
@@ -245,6 +251,11 @@ def _emg_rows(rec: Recording, descriptions: list[str], by_label: bool, notes: li
             ]
     else:
         rows = list(range(len(rec.channels)))
+    taken = set(rows)
+    others = [c for i, c in enumerate(rec.channels) if i not in taken]
+    log.info("EMG channels: %d of %d channel(s), by %s", len(rows), len(rec.channels), rule)
+    if others:
+        log.info("channels not taken as EMG: %s", _listed_names(others))
     unused = [i for i in rows if _is_unused(rec.data[i])]
     if unused:
         names = ", ".join(rec.channels[i] for i in unused)
@@ -254,11 +265,9 @@ def _emg_rows(rec: Recording, descriptions: list[str], by_label: bool, notes: li
         warnings.warn(msg, SynergyWarning, stacklevel=4)
     rows = [i for i in rows if i not in unused]
     if not rows:
-        from ..synergies.channels import listed as _listed
-
         raise InputError(
             f"no EMG channel found (labels with 'EMG' or a muscle name, not all zeros); channels in the "
-            f"file: {_listed(rec.channels)}. Name the channels to use explicitly",
+            f"file: {_listed_names(rec.channels)}. Name the channels to use explicitly",
             path=rec.source or None,
         )
     return rows
@@ -295,6 +304,7 @@ def pick_emg_channels(
         rows = _requested_rows(
             rec, [channels] if isinstance(channels, str) else channels, descriptions, shorts
         )
+        log.info("EMG channels as named: %s", ", ".join(rec.channels[i] for i in rows))
     else:
         rows = _emg_rows(rec, descriptions, by_label, notes)
     names = [rec.channels[i] for i in rows]
@@ -314,7 +324,14 @@ def pick_emg_channels(
         notes=notes,
     )
     _check_channels(out, [rec.units[i] for i in rows])
+    log.info("EMG channels picked: %s", _listed_names(out.channels))
     return out
+
+
+def _listed_names(names: list[str], n: int = 20) -> str:
+    from ..synergies.channels import listed
+
+    return listed(list(names), n)
 
 
 def _unknown_channel_message(name: str, rec: Recording, descriptions: list[str], shorts: list[str]) -> str:

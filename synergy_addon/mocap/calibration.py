@@ -27,9 +27,10 @@ import numpy as np
 
 from ..character.skeleton import MUSCLE_DOFS, Skeleton, build_skeleton
 from ..errors import InputError, SolverError, SynergyWarning
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 from ..recording import JointTrajectory, MarkerRecording
-from .diagnostics import check_observed, summarise_fit
+from .diagnostics import check_observed, log_fit, summarise_fit
 from .kinematics import (
     KinematicModel,
     MarkerProblem,
@@ -39,12 +40,14 @@ from .kinematics import (
     root_pose_guess,
 )
 from .markers import MarkerSet, observed_dofs
-from .pelvis import apply_davis_pelvis
+from .pelvis import hip_centre_rule
 from .refine import joint_refine
 from .solver import gauss_newton
 
 if TYPE_CHECKING:
     from .ik import IKResult
+
+log = get_logger(__name__)
 
 
 def _calibration_frames(present: np.ndarray, n_frames: int) -> np.ndarray:
@@ -168,8 +171,9 @@ def calibrate(
     if pos.shape[0] == 0:
         raise InputError("the calibration range has no frames", path=markers.source or None)
     pick = _calibration_frames(present, n_frames)
+    _log_frames(pick, present, pose is not None)
     pos_c = pos[pick]
-    used_set, k_off, bounds = _placed_by_rule(
+    used_set, k_off, bounds = hip_centre_rule(
         model, used_set, pos, hip_joint_centre, offset_stiffness, scale_bounds, markers.source
     )
     template = used_set.offsets().copy()
@@ -227,36 +231,26 @@ def _calibration(problem, used_set, offsets, rms, qs) -> Calibration:
     problem.offsets = offsets
     model.prepare()
     scale_map = {b: float(s) for b, s in zip(model.bodies, model.scales)}
+    log.info(
+        "calibration: marker RMS %.1f mm, segment scales %.3f to %.3f",
+        rms,
+        min(scale_map.values()),
+        max(scale_map.values()),
+    )
     return Calibration(model, used_set.with_offsets(offsets), float(rms), scale_map, qs)
 
 
-def _placed_by_rule(model, used_set, pos, hip_joint_centre, offset_stiffness, scale_bounds, source):
-    """The marker set, per-marker offset stiffness and per-segment scale bounds of the calibration.
-
-    The rule is ``hip_joint_centre``, or when None the marker set's ``[model] hip_joint_centre``
-    (default "template"). With "davis" the Plug-in Gait pelvis (:mod:`synergy_addon.mocap.pelvis`)
-    places the pelvis markers and hip centres (``model`` changed in place), then holds them:
-    stiffness 1e6 and the pelvis scale fixed. When the file cannot give it and it was not asked
-    for (the marker set's choice), a warning and the template's hip centres.
-    """
-    hjc = hip_joint_centre or used_set.model.get("hip_joint_centre", "template")
-    k_off = np.full(len(used_set.markers), float(offset_stiffness))
-    lo, hi = np.full(len(model.bodies), scale_bounds[0]), np.full(len(model.bodies), scale_bounds[1])
-    if hjc not in ("davis", "template"):
-        raise InputError(f"hip_joint_centre '{hjc}' must be 'davis' or 'template'", field="hip_joint_centre")
-    if hjc == "davis":
-        try:
-            used_set, held = apply_davis_pelvis(model, used_set, pos)
-        except InputError as exc:
-            if hip_joint_centre is not None:
-                raise
-            warnings.warn(f"{source}: {exc}; the template's hip centres are fitted", SynergyWarning, 3)
-            held = np.zeros(len(used_set.markers), dtype=bool)
-        if held.any():
-            k_off[held] = 1e6
-            p = model.body_index("pelvis")
-            lo[p], hi[p] = model.scales[p] * (1 - 1e-9), model.scales[p] * (1 + 1e-9)
-    return used_set, k_off, (lo, hi)
+def _log_frames(pick: np.ndarray, present: np.ndarray, known_pose: bool) -> None:
+    """The calibration frames: how many of the range, the posture, the markers present."""
+    log.info(
+        "calibration: %d frame(s) of %d, %s, with %d of %d markers present",
+        len(pick),
+        present.shape[0],
+        "the known posture held" if known_pose else "the posture solved",
+        int(present[pick[0]].sum()),
+        present.shape[1],
+    )
+    log.debug("calibration frames (of the range): %s", pick.tolist())
 
 
 def _alternate(problem, data, free, seeded, known_pose, stiffness, iterations, progress, cancel):
@@ -278,6 +272,7 @@ def _alternate(problem, data, free, seeded, known_pose, stiffness, iterations, p
         offsets, model.scales, rms = _fit_offsets_and_scales(
             model, problem, qs, pos, present, template, *stiffness, root_slide
         )
+        log.debug("calibration round %d/%d: marker RMS %.2f mm", it + 1, iterations, rms)
         progress((it + 1) / (iterations + 1), "calibration")
     return offsets, rms
 
@@ -392,6 +387,7 @@ def fit_markers(
     max_gap_s: float = 0.1,
     allow_missing: bool = False,
     offset_stiffness: float = 0.1,
+    hip_joint_centre: str | None = None,
     required_dofs: tuple[str, ...] = MUSCLE_DOFS,
     progress: ProgressCallback = no_progress,
     cancel: CancelToken | None = None,
@@ -403,7 +399,8 @@ def fit_markers(
     ``static`` (a static trial) or ``static_frames`` of ``markers`` (default:
     frames spread over the whole trial; the first frame for a neutral pose).
     DoF outside a sub-chain are 0 in the returned trajectory. ``offset_stiffness``:
-    the pull of the marker offsets to the template (see :func:`calibrate`).
+    the pull of the marker offsets to the template, ``hip_joint_centre`` ("davis" or
+    "template", default the marker set's): the rule placing the hip centres (see :func:`calibrate`).
     ``required_dofs`` (default the muscle-driven ones) must be observed by a
     marker: else :class:`InputError`, or with ``allow_missing`` a warning. The
     fit's diagnostics are in ``IKResult.summary`` (:class:`FitSummary`).
@@ -429,6 +426,7 @@ def fit_markers(
         pose=pose,
         allow_missing=allow_missing,
         offset_stiffness=offset_stiffness,
+        hip_joint_centre=hip_joint_centre,
         progress=subrange(progress, 0.0, 0.3),
         cancel=cancel,
     )
@@ -455,4 +453,5 @@ def fit_markers(
         )
     res.notes = list(dict.fromkeys(used.notes + res.notes))
     res.summary = summarise_fit(res, cal, source=markers.source, unobserved=unobserved)
+    log_fit(res)
     return res, cal

@@ -25,6 +25,9 @@ import numpy as np
 
 from ..character.skeleton import MUSCLE_DOFS
 from ..errors import InputError, SynergyWarning
+from ..logs import get_logger
+
+log = get_logger(__name__)
 
 RESIDUAL_WARN_MM = 20.0
 LIMIT_WARN_FRACTION = 0.10
@@ -249,3 +252,19 @@ def summarise_fit(
         for w in summary.warnings()[1 if summary.unobserved else 0 :]:
             warnings.warn(f"{summary.source}: {w}", SynergyWarning, stacklevel=2)
     return summary
+
+
+def log_fit(res) -> None:
+    """Log the quality of a marker fit (an IKResult with its ``summary``) in one line, the worst marker named."""
+    weighted = [r for r, md in zip(res.residuals, res.marker_set.markers) if md.weight > 0 and r.n_frames]
+    worst = max(weighted, key=lambda r: r.rms_mm, default=None)
+    log.info(
+        "inverse kinematics: %d frame(s), marker RMS %.1f mm, worst marker %s (%.1f mm RMS); "
+        "%d DoF on a limit, %d with unsolved frames",
+        res.trajectory.n_frames,
+        res.summary.marker_rms_mm,
+        worst.marker if worst else "none",
+        worst.rms_mm if worst else float("nan"),
+        len(res.summary.limit_warnings),
+        len(res.unsolved),
+    )

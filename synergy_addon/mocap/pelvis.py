@@ -21,6 +21,10 @@ forward towards the mid-ASIS point from the mid-PSIS point, Z up). With
 * the four markers, the hip centres and the pelvis scale are then held by the
   calibration (the other segments and markers are fitted as usual).
 
+:func:`hip_centre_rule` is the calibration's choice between the rules
+(:data:`HIP_JOINT_CENTRES`): the one asked for, else the marker set's, else
+"template" (the template's hip centres, fitted like the rest).
+
 The leg length (Plug-in Gait's ASIS to medial malleolus, measured on the
 subject) is estimated from the markers as the 95th percentile over the frames
 of the distance from each ASIS to the ankle marker of its side (both sides
@@ -30,10 +34,17 @@ Units: metres in and out (the regression's constants are in mm).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SynergyWarning
+from ..logs import get_logger
 
+log = get_logger(__name__)
+
+# the rules placing the hip joint centres: Plug-in Gait's regression, or the template's, fitted
+HIP_JOINT_CENTRES = ("davis", "template")
 PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
 _THETA, _BETA = 0.500000178813934, 0.314000427722931  # rad, Plug-in Gait's values
 MARKER_RADIUS_M = 0.007
@@ -123,3 +134,39 @@ def apply_davis_pelvis(model, marker_set, positions: np.ndarray):
         offsets[k] = mid_asis + local[n]
         held[k] = True
     return marker_set.with_offsets(offsets), held
+
+
+def hip_centre_rule(model, used_set, pos, hip_joint_centre, offset_stiffness, scale_bounds, source):
+    """The marker set, per-marker offset stiffness and per-segment scale bounds of the calibration.
+
+    The rule is ``hip_joint_centre``, or when None the marker set's ``[model] hip_joint_centre``
+    (default "template"). With "davis" the Plug-in Gait pelvis (:func:`apply_davis_pelvis`)
+    places the pelvis markers and hip centres (``model`` changed in place), then holds them:
+    stiffness 1e6 and the pelvis scale fixed. When the file cannot give it and it was not asked
+    for (the marker set's choice), a warning and the template's hip centres.
+    """
+    hjc = hip_joint_centre or used_set.model.get("hip_joint_centre", "template")
+    k_off = np.full(len(used_set.markers), float(offset_stiffness))
+    lo, hi = np.full(len(model.bodies), scale_bounds[0]), np.full(len(model.bodies), scale_bounds[1])
+    if hjc not in HIP_JOINT_CENTRES:
+        raise InputError(f"hip_joint_centre '{hjc}' must be 'davis' or 'template'", field="hip_joint_centre")
+    why = (
+        "given" if hip_joint_centre is not None else "the [model] table of marker set " + repr(used_set.name)
+    )
+    if hip_joint_centre is None and "hip_joint_centre" not in used_set.model:
+        why = "the default"
+    held = np.zeros(len(used_set.markers), dtype=bool)
+    if hjc == "davis":
+        try:
+            used_set, held = apply_davis_pelvis(model, used_set, pos)
+        except InputError as exc:
+            if hip_joint_centre is not None:
+                raise
+            warnings.warn(f"{source}: {exc}; the template's hip centres are fitted", SynergyWarning, 3)
+            hjc, why = "template", "the marker set asks for davis, but the file lacks pelvis markers"
+    log.info("hip joint centre rule: %s (%s)", hjc, why)
+    if held.any():
+        k_off[held] = 1e6
+        p = model.body_index("pelvis")
+        lo[p], hi[p] = model.scales[p] * (1 - 1e-9), model.scales[p] * (1 + 1e-9)
+    return used_set, k_off, (lo, hi)

@@ -30,11 +30,14 @@ import numpy as np
 
 from ..character.skeleton import MUSCLE_DOFS, Skeleton, build_skeleton
 from ..errors import ConfigError, InputError, SynergyWarning, unknown_name_message
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress
 from ..recording import JointTrajectory, MarkerRecording
 from .diagnostics import FitSummary, check_observed
 from .markers import MarkerSet, available_marker_sets, load_marker_set, template_coverage
 from .tables import read_motion_table
+
+log = get_logger(__name__)
 
 TABLE_FORMATS = ("mot", "sto", "csv", "txt", "tsv")
 CAPTURE_FORMATS = ("bvh", "c3d", "trc")
@@ -76,6 +79,7 @@ def read_motion_any(
     max_gap_s: float = 0.1,
     allow_missing: bool = False,
     offset_stiffness: float = 0.1,
+    hip_joint_centre: str | None = None,
     units: str = "auto",
     required_dofs: tuple[str, ...] = MUSCLE_DOFS,
     progress: ProgressCallback = no_progress,
@@ -94,7 +98,8 @@ def read_motion_any(
       :class:`MarkerRecording`), a frame range of the trial (``slice`` or
       ``"START:STOP"``), or None (frames spread over the trial). ``lab_frame``
       overrides the template's (default ``y_up`` for TRC); ``max_gap_s``,
-      ``allow_missing``, ``offset_stiffness`` as in ``fit_markers``.
+      ``allow_missing``, ``offset_stiffness``, ``hip_joint_centre`` ("davis" or
+      "template"; default the template's ``[model]`` rule) as in ``fit_markers``.
     * ``.mot``, ``.sto``, a plain ``.csv`` of coordinates: :func:`read_motion_table`
       (``units`` overrides the file's unit of rotations); columns named after model DoF
       are kept, the others dropped and reported.
@@ -109,10 +114,12 @@ def read_motion_any(
     skeleton = skeleton or build_skeleton()
     ext = path.suffix.lower()
     if ext == ".bvh":
+        log.info("%s: input kind bvh (bone rotations onto the model)", path)
         return _read_bvh_motion(path, mapping, skeleton, allow_missing, required_dofs, progress)
     if ext in (".mot", ".sto", ".txt", ".tsv") or (ext == ".csv" and not _is_marker_csv(path)):
         # a plain CSV of coordinates is in SI units (as the motion command writes) unless told otherwise
         table_units = "rad" if units == "auto" and ext == ".csv" else units
+        log.info("%s: input kind coordinates (a table of joint angles, units %s)", path, table_units)
         raw = read_motion_table(path, units=table_units)
         traj = coordinates_onto_model(raw, skeleton)
         unobserved = check_observed(
@@ -132,8 +139,11 @@ def read_motion_any(
         raise InputError(
             "motion files are .bvh, .c3d, .trc, .csv, .mot or .sto; convert it to one of them", path=path
         )
+    log.info("%s: input kind markers (calibrated inverse kinematics)", path)
     fit = dict(max_gap_s=max_gap_s, allow_missing=allow_missing, offset_stiffness=offset_stiffness)
-    fit.update(required_dofs=required_dofs, progress=progress, cancel=cancel)
+    fit.update(
+        hip_joint_centre=hip_joint_centre, required_dofs=required_dofs, progress=progress, cancel=cancel
+    )
     return _read_marker_motion(path, marker_set, static, skeleton, lab_frame, fit)
 
 
@@ -145,6 +155,13 @@ def _read_bvh_motion(path, mapping, skeleton, allow_missing, required, progress)
     bvh = read_bvh(path)
     progress(0.3, "reading BVH")
     bones, notes = _bvh_bones(bvh, mapping)
+    log.info(
+        "BVH bones: %d of %d mapped to model segments (%s), %.2f cm per BVH unit",
+        len(bones),
+        len(bvh.joints),
+        "from the hierarchy" if mapping is None else "given",
+        bvh.length_unit_m * 100,
+    )
     observed = mapped_dofs(bones, skeleton)
     unobserved = check_observed(
         observed,
@@ -209,7 +226,11 @@ def _read_marker_motion(path, marker_set, static, skeleton, lab_frame, fit: dict
         ms = load_marker_set(marker_set)
     else:
         ms = guess_marker_set(rec, fit["required_dofs"])
+    if marker_set is not None:
+        log.info("marker set '%s' (given), %d marker(s)", ms.name, len(ms.markers))
     lab = lab_frame or ms.lab_frame or ("y_up" if path.suffix.lower() == ".trc" else "z_up")
+    why = "given" if lab_frame else "the marker set's" if ms.lab_frame else "the file type's default"
+    log.info("lab frame %s (%s)", lab, why)
     static_rec, frames = _static_spec(static, rec, path)
     res, cal = fit_markers(rec, ms, skeleton, lab_frame=lab, static=static_rec, static_frames=frames, **fit)
     text = res.summary.text() + "\n" + res.residual_table()
@@ -241,6 +262,9 @@ def _static_spec(static, rec: MarkerRecording, path: Path):
                 "of the trial; give START:STOP within it",
                 path=path,
             )
+        log.info("calibration on frames %d:%d of the trial (given)", start, stop)
+    elif static_rec is not None:
+        log.info("calibration on the static trial %s", static_rec.source or "(given)")
     return static_rec, frames
 
 
@@ -422,6 +446,13 @@ def guess_marker_set(recording: MarkerRecording, required: tuple[str, ...] = MUS
     for name in available_marker_sets():
         ms = load_marker_set(name)
         score = template_coverage(ms, recording, required)
+        log.debug(
+            "marker set '%s': observes %d of %d required DoF, %.0f %% of its markers found",
+            name,
+            score[0],
+            len(required),
+            100 * score[1],
+        )
         if score[1] >= 0.5 and score > best_score:
             best, best_score = ms, score
     if best is None:
@@ -431,6 +462,15 @@ def guess_marker_set(recording: MarkerRecording, required: tuple[str, ...] = MUS
             "(a TOML file of marker -> segment and offset, see docs/motion.md)",
             path=recording.source or None,
         )
+    log.info(
+        "marker set '%s' chosen: the shipped set that covers most, its markers found observe %d of the %d "
+        "required DoF, %d of its %d markers found",
+        best.name,
+        best_score[0],
+        len(required),
+        best_score[2],
+        len(best.markers),
+    )
     return best
 
 

@@ -11,10 +11,12 @@ Units: metres and radians.
 
 from __future__ import annotations
 
+import logging
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..logs import get_logger
 from .joints import fixed_axes, step_balls
 
 if TYPE_CHECKING:
@@ -22,6 +24,8 @@ if TYPE_CHECKING:
 
 # the Jacobian is evaluated again once the accepted steps since the last evaluation exceed this (rad / m)
 _REUSE_RAD = 2e-3
+
+log = get_logger(__name__)
 
 
 def gauss_newton(
@@ -57,7 +61,11 @@ def gauss_newton(
     jt, stale = None, np.inf
     fs = slice(None) if np.array_equal(free, np.arange(model.n_dofs)) else free  # views when all are free
     lo_f, hi_f, q0_f = model.lower[fs], model.upper[fs], q0[:, fs]
+    debug = log.isEnabledFor(logging.DEBUG)
+    cost_start = float(np.max(cost)) if debug else 0.0
+    iterations = 0
     for _ in range(max_iter):
+        iterations += 1
         if stale > _REUSE_RAD:
             # near the minimum the Jacobian hardly changes: it is kept while the steps since it
             # was evaluated add up to less than _REUSE_RAD (a chord step; r is always fresh)
@@ -93,7 +101,21 @@ def gauss_newton(
         done |= (moved < tol) | small_gain | (lam >= 1e6)
         if done.all():
             break
+    if debug:
+        _log_run(q.shape[0], iterations, max_iter, int(done.sum()), cost_start, float(np.max(cost)))
     return q, x, None if jt is None else np.swapaxes(jt, 1, 2), cost
+
+
+def _log_run(n_frames, iterations, max_iter, converged, cost_start, cost_end) -> None:
+    log.debug(
+        "Gauss-Newton: %d frame(s), %d of %d iteration(s), %d converged, worst weighted cost %.3g -> %.3g m^2",
+        n_frames,
+        iterations,
+        max_iter,
+        converged,
+        cost_start,
+        cost_end,
+    )
 
 
 def _evaluate(problem: MarkerProblem, target: np.ndarray, w: np.ndarray, q: np.ndarray) -> tuple:

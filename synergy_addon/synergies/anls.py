@@ -14,8 +14,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress
 from .nnls import _single_blas_thread, nnls_bpp
+
+log = get_logger(__name__)
 
 DEFAULT_RESTARTS = 10
 DEFAULT_TOL = 1e-6
@@ -277,6 +280,20 @@ def _check_extraction(A, n: int, restarts: int, muscles) -> tuple[np.ndarray, in
     return A, n, muscles
 
 
+def _log_restart(n: int, r: int, restarts: int, loss: float, iterations: int, converged: bool) -> None:
+    """One NMF run, at debug level (``loss``: ||A - WC||^2 / ||A||^2, so VAF = 1 - loss)."""
+    log.debug(
+        "NMF N=%d restart %d/%d from %s: VAF %.6f after %d iteration(s)%s",
+        n,
+        r + 1,
+        restarts,
+        "NNDSVDa" if r == 0 else "random",
+        1.0 - loss,
+        iterations,
+        "" if converged else " (max_iter, not converged)",
+    )
+
+
 def extract_synergies(
     A,
     n: int,
@@ -323,12 +340,15 @@ def extract_synergies(
             # optimum); the others from seeded random W, to escape its basin if needed.
             W0 = nndsvda_synergies(A, n) if r == 0 else rng.random((D, n)) * scale + 1e-12
             W, C, conv, it, f = _anls(A, W0, tol, max_iter, cancel)
+            _log_restart(n, r, restarts, f / normA2 if normA2 > 0 else float("nan"), it, conv)
             objectives.append(f)
             if best is None or f < best[4]:
                 best = (W, C, conv, it, f)
             if agree > 0 and sum(o - best[4] <= AGREE_VAF * normA2 for o in objectives) >= agree:
                 break
     runs = len(objectives)
+    if runs < restarts:
+        log.debug("NMF N=%d: %d of %d restarts run (%d agreed on the best VAF)", n, runs, restarts, agree)
     progress(1.0, f"NMF N={n}: done")
     W, C, conv, it, f = best
     W, C = _normalise(W, C)

@@ -24,6 +24,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputError, SynergyWarning
+from ..logs import get_logger
+
+log = get_logger(__name__)
 
 # Clinical and SENIAM-style abbreviations -> muscle (English; French gait-lab labels too).
 CLINICAL_ABBREVIATIONS: dict[str, str] = {
@@ -281,6 +284,7 @@ def screen_channels(recording, keep: bool = False, emit: bool = True):
     if any(q.skipped for q in quality):
         notes.append(_skip_note(recording, quality))
     if not bad:
+        log.info("channel quality: all %d EMG channel(s) pass the screen", len(quality))
         return (replace(recording, notes=notes) if notes != recording.notes else recording), quality
     leave = [q for q in bad if q.problem != "near-silent"]
     if leave and len(leave) == len(quality) and not keep:
@@ -298,8 +302,15 @@ def screen_channels(recording, keep: bool = False, emit: bool = True):
         if emit:
             warnings.warn(msg, SynergyWarning, stacklevel=3)
     if not drop:
+        log.info("channel quality: %d channel(s) flagged, all kept", len(bad))
         return replace(recording, notes=notes), quality
     rows = [i for i, q in enumerate(quality) if q.problem in ("", "near-silent")]
+    log.info(
+        "channel quality: %d of %d channel(s) kept, left out: %s",
+        len(rows),
+        len(quality),
+        listed([q.channel for q in leave]),
+    )
     units = (
         [recording.units[i] for i in rows] if len(recording.units) == len(quality) else list(recording.units)
     )

@@ -36,6 +36,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import ConfigError, InputError, SynergyWarning
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 from ..recording import Recording
 from .filters import _filtfilt, _min_samples, design_filters, fastica, min_samples, remove_ecg
@@ -62,6 +63,8 @@ __all__ = [
     "remove_ecg",
 ]
 
+
+log = get_logger(__name__)
 
 # --------------------------------------------------------------------------- checks on raw data
 
@@ -184,9 +187,12 @@ def _envelopes(
     D, n = recording.data.shape
     if D == 0:
         raise InputError("the recording has no channels; choose EMG channels to process", path=src or None)
+    target = settings.target_rate_hz or rate
     if settings.envelope_input:
+        log.info("envelopes of %d channel(s): resampled to %g Hz, not filtered", D, target)
         return _resampled_envelopes(recording, settings, progress, cancel)
     filters = design_filters(settings, rate, source=src)
+    _log_filters(D, filters, settings, target)
     need = _min_samples(filters, settings, rate)
     if n < need:
         raise InputError(
@@ -198,7 +204,6 @@ def _envelopes(
     notes = []
     if filters["band_hz"][1] != settings.band_high_hz:
         notes.append(f"band-pass upper edge lowered to {filters['band_hz'][1]:g} Hz (Nyquist)")
-    target = settings.target_rate_hz or rate
     if target < 2 * settings.lowpass_hz:
         warnings.warn(
             f"{src + ': ' if src else ''}the envelope rate {target:g} Hz is below twice the low-pass "
@@ -242,6 +247,19 @@ def _envelopes(
         cleaned[i] = None  # free the raw copy as soon as it is used
         progress((i + 1) / D, f"envelope of {recording.channels[i]}")
     return np.vstack(out), notes
+
+
+def _log_filters(n_channels: int, filters: dict, settings: ProcessingSettings, target_hz: float) -> None:
+    low, high = filters["band_hz"]
+    log.info(
+        "envelopes of %d channel(s): band-pass %g-%g Hz, rectified, low-pass %g Hz, at %g Hz; ECG removal: %s",
+        n_channels,
+        low,
+        high,
+        settings.lowpass_hz,
+        target_hz,
+        settings.ecg,
+    )
 
 
 def _resampled_envelopes(

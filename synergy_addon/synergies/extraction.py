@@ -31,12 +31,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 from ..errors import InputError, SynergyWarning
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress, subrange
 from ..recording import Recording
 from .emg import Choice, Normalisation, ProcessingSettings, TrialSet, looks_like_envelopes, process_emg
 from .nmf import NmfOptions, SynergySet, extract_synergies, suggest_n, vaf_curve
 
 DEFAULT_THRESHOLD = 0.9
+
+log = get_logger(__name__)
 
 
 class InputKind(Choice):
@@ -84,6 +87,7 @@ class Extraction:
 def _decide_input(recording: Recording, settings: ProcessingSettings, kind: InputKind) -> tuple:
     """The settings for ``kind`` (envelope_input set) and the note saying what was decided."""
     if kind == InputKind.AUTO and not settings.envelope_input and looks_like_envelopes(recording):
+        log.info("input kind: envelope (auto: every channel is dimensionless)")
         msg = (
             f"{recording.source or 'the recording'}: every channel is dimensionless (activations or "
             "envelopes), so band-pass, rectification and low-pass were skipped; pass --input emg to filter"
@@ -91,7 +95,10 @@ def _decide_input(recording: Recording, settings: ProcessingSettings, kind: Inpu
         warnings.warn(msg, SynergyWarning, stacklevel=3)
         return replace(settings, envelope_input=True), [msg]
     if kind != InputKind.AUTO:
+        log.info("input kind: %s (given)", kind)
         return replace(settings, envelope_input=kind == InputKind.ENVELOPE), []
+    why = "the settings say envelopes" if settings.envelope_input else "the channels have units"
+    log.info("input kind: %s (auto: %s)", "envelope" if settings.envelope_input else "emg", why)
     return settings, []
 
 
@@ -116,13 +123,22 @@ def prepare_trials(
     proc = replace(settings, normalise=Normalisation.NONE) if peak_after else settings
     env = process_emg(recording, proc, mvc=mvc, progress=progress, cancel=cancel)
     if windows is not None:
-        trials = TrialSet.from_windows(env, list(windows))
+        trials, how = TrialSet.from_windows(env, list(windows)), "windows"
     elif events is not None:
-        trials = TrialSet.from_events(env, *events)
+        trials, how = TrialSet.from_events(env, *events), "events"
     elif onsets:
-        trials = TrialSet.from_onsets(env)
+        trials, how = TrialSet.from_onsets(env), "onsets"
     else:
-        trials = TrialSet.whole(env)
+        trials, how = TrialSet.whole(env), "the whole recording"
+    log.info(
+        "trials (%s): %d, %d samples at %g Hz; normalised by %s%s",
+        how,
+        trials.n_trials,
+        trials.data.shape[1],
+        trials.rate_hz,
+        settings.normalise,
+        " across the trials" if peak_after else "",
+    )
     return (trials.normalised_by_peak() if peak_after else trials), env
 
 
@@ -149,7 +165,9 @@ def synergies_with_curve(
         trials.data, D, threshold=threshold, progress=subrange(progress, 0.0, 0.95), cancel=cancel, **kwargs
     )
     suggested = suggest_n([s.vaf for s in curve], threshold)
+    _log_suggestion(curve, suggested, threshold)
     chosen_n = suggested if n is None else n
+    log.info("N = %d chosen (%s)", chosen_n, "suggested" if n is None else "given")
     if curve[chosen_n - 1].restarts < options.restarts:
         # A tail point of the curve was chosen: give it the full restarts.
         curve[chosen_n - 1] = extract_synergies(
@@ -157,6 +175,21 @@ def synergies_with_curve(
         )
     progress(1.0, f"synergies, N = {chosen_n}")
     return curve, curve[chosen_n - 1], suggested
+
+
+def _log_suggestion(curve: list[SynergySet], suggested: int, threshold: float) -> None:
+    vaf = curve[suggested - 1].vaf
+    if vaf >= threshold:
+        log.info(
+            "suggested N = %d: VAF %.1f %% (the first to reach %g %%)", suggested, 100 * vaf, 100 * threshold
+        )
+    else:
+        log.info(
+            "suggested N = %d: VAF %.1f %%, no N reaches %g %%: the largest tried",
+            suggested,
+            100 * vaf,
+            100 * threshold,
+        )
 
 
 def extract(

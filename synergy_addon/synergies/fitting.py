@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError
+from ..logs import get_logger
 from ..progress import ProgressCallback, no_progress, subrange
 from .anls import (
     DEFAULT_RESTARTS,
@@ -18,6 +19,8 @@ from .anls import (
     extract_synergies,
 )
 from .nnls import _single_blas_thread, nnls_bpp
+
+log = get_logger(__name__)
 
 
 def vaf_curve(
@@ -54,6 +57,13 @@ def vaf_curve(
         sub = subrange(progress, done / total, (done + n) / total)
         tail = reached is not None and n > reached + margin
         out.append(extract_synergies(A, n, restarts=1 if tail else restarts, progress=sub, **options))
+        log.debug(
+            "VAF curve N=%d: %.1f %% (%d restart(s) run%s)",
+            n,
+            100 * out[-1].vaf,
+            out[-1].restarts_run,
+            ", a tail point" if tail else "",
+        )
         if threshold is not None and reached is None and out[-1].vaf >= threshold:
             reached = n
         done += n
