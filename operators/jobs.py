@@ -13,10 +13,15 @@ starts the worker and a modal timer, Esc or the Cancel button sets the
 runs the same work synchronously to the end. Either way the scene is written
 only by ``apply`` on the main thread, after the work succeeded, so a failed or
 cancelled run changes nothing.
+
+The solver's log records of the worker (at the preferences' Log level, see
+``preferences``) go to the console as any others; while the job runs, the last
+one of INFO or above is also the job's ``note``, shown under the progress bar.
 """
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -29,6 +34,8 @@ from typing import Any
 import bpy
 
 from ..synergy_addon.errors import Cancelled, SynergyError
+from ..synergy_addon.logs import ROOT
+from ..synergy_addon.outputs_process import route_mujoco_log
 from ..synergy_addon.progress import CancelToken
 from .safety import IdleOperator, error_sentence, refuse, set_message, transaction
 
@@ -39,12 +46,28 @@ Work = Callable[[Callable[[float, str], None], CancelToken], Any]
 
 @dataclass
 class Message:
-    """One message from the worker: kind is progress, warning, result, error or done."""
+    """One message from the worker: kind is progress, note, warning, result, error or done."""
 
     kind: str
     fraction: float = 0.0
     stage: str = ""
     value: Any = None
+
+
+class _NoteHandler(logging.Handler):
+    """Sends the log records of one thread (INFO and above) to its job's queue as notes."""
+
+    def __init__(self, job: Job) -> None:
+        super().__init__(logging.INFO)
+        self.job, self.thread = job, threading.get_ident()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.thread != self.thread:
+            return
+        try:
+            self.job.queue.put(Message("note", stage=record.getMessage()))
+        except Exception:  # a bad format in a record must not stop the work
+            self.handleError(record)
 
 
 class Job:
@@ -57,6 +80,7 @@ class Job:
         self.queue: queue.Queue[Message] = queue.Queue()
         self.fraction = 0.0
         self.stage = name
+        self.note = ""
         self.result: Any = None
         self.error: BaseException | None = None
         self.warnings: list[str] = []
@@ -68,6 +92,12 @@ class Job:
         self.queue.put(Message("progress", float(fraction), str(stage)))
 
     def _run(self) -> None:
+        # Only beside a front end's handler (the preferences'): a lone handler would stop
+        # Python's last-resort one from showing warnings when none is set.
+        route_mujoco_log()  # MuJoCo's warnings to the log, not a MUJOCO_LOG.TXT in Blender's folder
+        tree, note = logging.getLogger(ROOT), _NoteHandler(self)
+        if tree.handlers:
+            tree.addHandler(note)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -80,6 +110,7 @@ class Job:
                 exc.traceback_text = traceback.format_exc()  # type: ignore[attr-defined]
             self.queue.put(Message("error", value=exc))
         finally:
+            tree.removeHandler(note)
             self.queue.put(Message("done"))
 
     def start(self) -> Job:
@@ -115,6 +146,8 @@ class Job:
                 break
             if msg.kind == "progress":
                 self.fraction, self.stage = msg.fraction, msg.stage
+            elif msg.kind == "note":
+                self.note = msg.stage
             elif msg.kind == "warning":
                 self.warnings.append(msg.value)
             elif msg.kind == "result":
@@ -158,8 +191,10 @@ def _set_job_state(context, job: Job | None) -> None:
         return
     if job is None:
         state.running, state.progress, state.stage, state.operator = False, 0.0, "", ""
+        state.note = ""
     else:
         state.running, state.progress, state.stage, state.operator = True, job.fraction, job.stage, job.name
+        state.note = job.note
 
 
 class JobOperator(IdleOperator):

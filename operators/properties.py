@@ -390,6 +390,7 @@ class SYNERGY_PG_job(bpy.types.PropertyGroup):
         default=0.0, min=0.0, max=1.0, subtype="FACTOR", description="Progress of the job"
     )
     stage: StringProperty(default="", description="What the job is doing")
+    note: StringProperty(default="", description="The last log record of the running job")
     operator: StringProperty(default="", description="The job's operator")
     message: StringProperty(default="", description="The last refusal or error, shown in the panel")
 

@@ -64,6 +64,8 @@ def job_bar(layout, job, text: str = "") -> None:
     row = layout.row(align=True)
     row.progress(factor=job.progress, type="BAR", text=f"{job.stage} {100 * job.progress:.0f} %")
     row.operator("synergy.cancel_job", text=text, icon="CANCEL")
+    if getattr(job, "note", ""):
+        layout.label(text=job.note)
 
 
 def wrap(text: str, width: int) -> list[str]:
