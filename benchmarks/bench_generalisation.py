@@ -37,9 +37,9 @@ import numpy as np  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from synergy_addon.config import STAGES  # noqa: E402
 from synergy_addon.testing.reference import EVALUATION_SEED, reference_arm, write_reference  # noqa: E402
 
-STAGES = ("raw", "parameters", "coefficients")
 ARM_LIFTING = REPO / "samples" / "configs" / "arm_lifting.toml"
 ARM_LIFTING_DATA = Path(os.environ.get("SYNERGY_SHARED_DATA", REPO.parent / "shared" / "data"))
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from . import __version__, commands
 from .errors import SynergyError, SynergyWarning, Terminated, UsageError
+from .logs import ROOT, LogLevel, level_from_flags, set_level
 
 EXIT_OK = 0
 EXIT_REFUSED = 1
@@ -35,7 +36,7 @@ EXIT_INTERNAL = 3
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
-log = logging.getLogger("synergy_addon")
+log = logging.getLogger(ROOT)  # the solver's whole tree (synergy_addon.logs)
 
 # OSErrors that are the user's environment, not a bug: said in one sentence, exit 1.
 _ENVIRONMENT_ERRNOS = {errno.EACCES, errno.EPERM, errno.ENOSPC, errno.EROFS, errno.ENOENT, errno.EISDIR,
@@ -77,23 +78,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _log_level(args: argparse.Namespace) -> int:
+def _log_level(args: argparse.Namespace) -> LogLevel:
+    """``-vv`` debug, ``-v`` info, ``-q`` errors only (before or after the command), else warnings."""
     verbose = getattr(args, "main_verbose", 0) + getattr(args, "sub_verbose", 0)
     quiet = any(getattr(args, k, False) for k in ("main_quiet", "sub_quiet", "quiet"))
-    if verbose >= 2:
-        return logging.DEBUG
-    if verbose == 1:
-        return logging.INFO
-    return logging.ERROR if quiet else logging.WARNING
+    return level_from_flags(verbose, quiet)
 
 
-def configure_logging(level: int) -> None:
-    """Log records of the solver to stderr as ``level: message`` at ``level`` and above."""
+def configure_logging(level: LogLevel | str | int) -> None:
+    """Log records of the solver to stderr as ``LEVEL: message`` at ``level`` and above."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
-    log.handlers[:] = [handler]
-    log.setLevel(level)
-    log.propagate = False
+    set_level(level, handler=handler)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

@@ -41,6 +41,7 @@ from .config_check import (
     check_processing,
     check_values,
     coerce,
+    parse_options,
     processing_settings,
 )
 from .config_schema import (
@@ -55,11 +56,18 @@ from .config_schema import (
     RENAMED_KEYS,
     SECTIONS,
     STAGES,
+    VALIDATED_STAGES,
+    AngleUnits,
+    CoefficientMethod,
     EMGConfig,
+    EMGFormat,
     MotionConfig,
+    MotionFormat,
     OutputConfig,
+    ParameterMode,
     SolveConfig,
     SolverConfig,
+    Stage,
     SubjectConfig,
     SynergiesConfig,
     TrialsConfig,
@@ -80,11 +88,18 @@ __all__ = [
     "RENAMED_KEYS",
     "SECTIONS",
     "STAGES",
+    "VALIDATED_STAGES",
+    "AngleUnits",
+    "CoefficientMethod",
     "EMGConfig",
+    "EMGFormat",
     "MotionConfig",
+    "MotionFormat",
     "OutputConfig",
+    "ParameterMode",
     "SolveConfig",
     "SolverConfig",
+    "Stage",
     "SubjectConfig",
     "SynergiesConfig",
     "TrialsConfig",
@@ -152,6 +167,7 @@ def _read_section(name: str, cls, table: dict, base: Path, source):
         else:
             value = coerce(value, default, fields[key], where, source)
         setattr(section, key, value)
+    parse_options(section, name, source)
     return section
 
 

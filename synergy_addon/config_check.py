@@ -11,17 +11,13 @@ import math
 from typing import Any
 
 from .config_schema import (
-    ANGLE_UNITS,
-    COEFFICIENT_METHODS,
-    EMG_FORMATS,
-    MOTION_FORMATS,
     MUSCLE_FIELDS,
-    PARAMETER_MODES,
     RENAMED_KEYS,
-    STAGES,
+    VALIDATED_STAGES,
     SolveConfig,
     SolverConfig,
     TrialsConfig,
+    option_fields,
 )
 from .errors import ConfigError, nearest, unknown_name_message
 
@@ -121,13 +117,18 @@ def coerce(value, default, f: dataclasses.Field, where: str, source):
     raise bad(_type_name(default))  # pragma: no cover - every field type is handled above
 
 
-def _choice(value: str, choices, where: str, source) -> None:
-    if value not in choices:
-        raise ConfigError(
-            f"'{value}' is not one of {', '.join(choices)}.{nearest(value, choices)}",
-            path=source,
-            field=where,
-        )
+def parse_options(section, name: str, source) -> None:
+    """The option fields of ``section`` (``[name]``) as their :class:`~.choices.Choice` members, in place.
+
+    A misspelling is a :class:`ConfigError` naming the field, the choices and the nearest one;
+    run after :func:`coerce` has checked that the values are strings (or lists of strings).
+    """
+    for key, kind in option_fields(type(section)).items():
+        value, where = getattr(section, key), f"{name}.{key}"
+        if isinstance(value, list):
+            setattr(section, key, [kind.parse(v, where, path=source) for v in value])
+        else:
+            setattr(section, key, kind.parse(value, where, path=source))
 
 
 def _positive(value: float, where: str, source, *, zero_ok: bool = False) -> None:
@@ -148,10 +149,7 @@ def check_values(c: SolveConfig, source) -> None:
         raise ConfigError(
             f"mass of {c.subject.mass_kg} kg is outside 10 to 300 kg", path=source, field="subject.mass_kg"
         )
-    _choice(c.motion.format, MOTION_FORMATS, "motion.format", source)
-    _choice(c.motion.units, ANGLE_UNITS, "motion.units", source)
     _positive(c.motion.rate_hz, "motion.rate_hz", source, zero_ok=True)
-    _choice(c.emg.format, EMG_FORMATS, "emg.format", source)
     _positive(c.emg.rate_hz, "emg.rate_hz", source, zero_ok=True)
     for section, table in (("motion.scale", c.motion.scale), ("motion.offset_deg", c.motion.offset_deg)):
         for dof in table:
@@ -197,8 +195,6 @@ def check_values(c: SolveConfig, source) -> None:
             )
     _check_trial_lists(c.trials, source)
     v = c.solve
-    for stage in v.stages:
-        _choice(stage, STAGES, "solve.stages", source)
     if len(set(v.stages)) != len(v.stages):
         raise ConfigError("a stage is listed twice", path=source, field="solve.stages")
     if "coefficients" in v.stages and "parameters" not in v.stages:
@@ -217,9 +213,7 @@ def check_values(c: SolveConfig, source) -> None:
 
 
 def _check_solver_numbers(v: SolverConfig, source) -> None:
-    """The optimisers' modes, budgets, tolerances and time constants in ``[solve]``."""
-    _choice(v.parameter_mode, PARAMETER_MODES, "solve.parameter_mode", source)
-    _choice(v.coefficient_method, COEFFICIENT_METHODS, "solve.coefficient_method", source)
+    """The optimisers' budgets, tolerances and time constants in ``[solve]`` (the modes are options)."""
     if v.parameter_evaluations < 1:
         raise ConfigError("must be at least 1", path=source, field="solve.parameter_evaluations")
     if v.coefficient_iterations < 1:
@@ -306,7 +300,13 @@ def _check_trial_lists(t: TrialsConfig, source) -> None:
             stacklevel=4,
         )
     for stage in t.validate_stages:
-        _choice(stage, ("parameters", "coefficients"), "trials.validate_stages", source)
+        if stage not in VALIDATED_STAGES:
+            raise ConfigError(
+                f"the '{stage}' stage fits nothing, so it has no validation r^2; "
+                f"use {' and/or '.join(VALIDATED_STAGES)} ([] for none)",
+                path=source,
+                field="trials.validate_stages",
+            )
 
 
 def calibration_windows(t: TrialsConfig) -> tuple[list[int], list[int]]:

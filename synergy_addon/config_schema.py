@@ -3,20 +3,86 @@
 :class:`SolveConfig` and its sections are what :mod:`synergy_addon.config`
 reads from TOML (``config_check`` checks, ``config_write`` writes back);
 ``docs/config.md`` is the reference of every field.
+
+Options are :class:`~synergy_addon.choices.Choice` enums (:class:`MotionFormat`,
+:class:`AngleUnits`, :class:`EMGFormat`, :class:`Stage`, :class:`ParameterMode`,
+:class:`CoefficientMethod`): a field annotated with one (or a list of one) is parsed
+by ``config_check.parse_options``, and its members equal their TOML spellings, so
+``config.solve.stages == ["raw", "parameters"]`` and the written TOML keep the plain strings.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args, get_type_hints
 
-MOTION_FORMATS = ("auto", "mot", "csv", "bvh", "c3d", "trc")
-EMG_FORMATS = ("auto", "c3d", "csv", "nexus_csv", "sto", "mot", "mat")
-ANGLE_UNITS = ("auto", "deg", "rad")
-STAGES = ("raw", "parameters", "coefficients")
-PARAMETER_MODES = ("joint", "per_dof")
-COEFFICIENT_METHODS = ("horizon", "greedy")
+from .choices import Choice
+
+
+class MotionFormat(Choice):
+    """How the motion file is read (``auto``: from its extension)."""
+
+    AUTO = "auto"
+    MOT = "mot"
+    CSV = "csv"
+    BVH = "bvh"
+    C3D = "c3d"
+    TRC = "trc"
+
+
+class AngleUnits(Choice):
+    """The unit of the motion file's angles (``auto``: a ``.mot``'s ``inDegrees``, a CSV's guessed)."""
+
+    AUTO = "auto"
+    DEG = "deg"
+    RAD = "rad"
+
+
+class EMGFormat(Choice):
+    """How the EMG file is read (``auto``: by its extension and content)."""
+
+    AUTO = "auto"
+    C3D = "c3d"
+    CSV = "csv"
+    NEXUS_CSV = "nexus_csv"
+    STO = "sto"
+    MOT = "mot"
+    MAT = "mat"
+
+
+class Stage(Choice):
+    """The paper's three stages, in the order they run."""
+
+    RAW = "raw"  # the recorded synergies with the literature parameters (Fig. 7)
+    PARAMETERS = "parameters"  # muscle-parameter optimisation (eq. 7, Fig. 8)
+    COEFFICIENTS = "coefficients"  # C(t) optimisation and filter (eq. 8, Appendix C)
+
+
+class ParameterMode(Choice):
+    """How stage 2 fits the muscle parameters."""
+
+    JOINT = "joint"  # all muscle DoF at once
+    PER_DOF = "per_dof"  # the paper's: one DoF at a time with only its muscles
+
+
+class CoefficientMethod(Choice):
+    """How stage 3 re-optimises C(t)."""
+
+    HORIZON = "horizon"  # the whole trajectory, the filter inside the objective
+    GREEDY = "greedy"  # the paper's per-step fit (eq. 8), then the filter
+
+
+# The spellings, for argparse choices and the config reference (members, equal to their strings).
+MOTION_FORMATS = tuple(MotionFormat)
+EMG_FORMATS = tuple(EMGFormat)
+ANGLE_UNITS = tuple(AngleUnits)
+STAGES = tuple(Stage)
+PARAMETER_MODES = tuple(ParameterMode)
+COEFFICIENT_METHODS = tuple(CoefficientMethod)
+# The stages scored on the validation throws ([trials] validate_stages): raw fits nothing.
+VALIDATED_STAGES = (Stage.PARAMETERS, Stage.COEFFICIENTS)
 
 
 @dataclass
@@ -41,8 +107,8 @@ class MotionConfig:
     """
 
     file: Path | None = None
-    format: str = "auto"
-    units: str = "auto"
+    format: MotionFormat = MotionFormat.AUTO
+    units: AngleUnits = AngleUnits.AUTO
     rate_hz: float = 0.0
     markers: str = ""
     dofs: dict[str, str] = field(default_factory=dict)
@@ -58,7 +124,7 @@ class EMGConfig:
     """The EMG recording and which channel feeds which model muscle."""
 
     file: Path | None = None
-    format: str = "auto"
+    format: EMGFormat = EMGFormat.AUTO
     rate_hz: float = 0.0
     muscles: dict[str, str] = field(default_factory=dict)
 
@@ -93,7 +159,7 @@ class TrialsConfig:
     calibrate: list[int] = field(default_factory=list)
     validate: list[int] = field(default_factory=list)
     # which stages are scored on the validation windows ([] for none)
-    validate_stages: list[str] = field(default_factory=lambda: ["parameters", "coefficients"])
+    validate_stages: list[Stage] = field(default_factory=lambda: list(VALIDATED_STAGES))
 
 
 @dataclass
@@ -105,10 +171,10 @@ class SolverConfig:
     here (tests/test_config.py checks it).
     """
 
-    stages: list[str] = field(default_factory=lambda: list(STAGES))
+    stages: list[Stage] = field(default_factory=lambda: list(Stage))
     seed: int = 0
     timestep_s: float = 0.001
-    parameter_mode: str = "joint"
+    parameter_mode: ParameterMode = ParameterMode.JOINT
     parameter_evaluations: int = 1500
     parameter_iterations: int = 40
     parameter_starts: int = 1
@@ -122,7 +188,7 @@ class SolverConfig:
     activation_dynamics: bool = True
     max_torque_ratio: float = 4.0
     search_timestep_s: float = 0.002
-    coefficient_method: str = "horizon"
+    coefficient_method: CoefficientMethod = CoefficientMethod.HORIZON
     knot_spacing_s: float = 0.1
     regularisation: float = 1e-4
     coefficient_iterations: int = 30
@@ -178,6 +244,20 @@ PATH_FIELDS = {("motion", "file"), ("emg", "file"), ("output", "dir")}
 EXTRA_TABLES = ("throw",)
 # The initial muscle parameters a [muscles.<name>] table may set (N, m).
 MUSCLE_FIELDS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length")
+
+
+@functools.cache
+def option_fields(section: type) -> dict[str, type[Choice]]:
+    """The fields of ``section`` (a dataclass above) that are options: name -> its :class:`Choice`.
+
+    Read from the annotations, so a list of options (``stages: list[Stage]``) counts too.
+    """
+    out = {}
+    for name, hint in get_type_hints(section).items():
+        kind = (get_args(hint) or (hint,))[0]
+        if isinstance(kind, type) and issubclass(kind, Choice):
+            out[name] = kind
+    return out
 
 
 def default_config() -> SolveConfig:

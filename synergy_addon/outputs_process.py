@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import logging
 import signal
@@ -39,7 +40,7 @@ def install_signal_handlers() -> None:
                 signal.signal(sig, _on_sigterm)
 
 
-mujoco_messages: list[str] = []
+mujoco_messages: collections.deque[str] = collections.deque(maxlen=1000)  # the newest, for a front end
 
 
 def route_mujoco_log() -> None:

@@ -42,6 +42,7 @@ import time
 from .adaptation.results import StageResult
 from .config import SolveConfig
 from .errors import SolverError
+from .logs import get_logger
 from .progress import CancelToken, ProgressCallback, no_progress
 from .solve.inputs import read_inputs, read_pipeline_emg, read_pipeline_motion
 from .solve.result import PAPER_R2, PipelineResult, build_result
@@ -49,6 +50,8 @@ from .solve.stages import extraction, run_stages, stage_options
 from .solve.steps import Steps, timed
 from .solve.throws import Throws
 from .solve.validation import compare_models, validate
+
+log = get_logger(__name__)
 
 
 def run_pipeline(
@@ -72,6 +75,7 @@ def run_pipeline(
     validation, labels = timed(steps, "validation", lambda: validate(config, throws, W, stages, steps, notes))
     comparisons = compare_models(config, throws, ex["trials"], steps)
     steps.timings["total"] = time.perf_counter() - t_start
+    log.info("solve done in %.1f s", steps.timings["total"])
     steps.part("metrics")(1.0, "done")
     return build_result(
         config, inputs, ex, throws, replay, stages, validation, labels, comparisons, steps, notes

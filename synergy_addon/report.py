@@ -42,7 +42,10 @@ from typing import Any
 import numpy as np
 
 from .config import dump_config
+from .logs import get_logger
 from .outputs import OutputFolder
+
+log = get_logger(__name__)
 
 RESULTS_FORMAT = "synergy-control/results"
 RESULTS_VERSION = 1
@@ -407,6 +410,7 @@ def write_results(
             payload["figures"] = write_figures(result, tmp)
         payload["files"] = sorted(p.name for p in tmp.iterdir()) + ["results.json"]
         (tmp / "results.json").write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
+    log.info("results written to %s (%d files)", folder.path, len(payload["files"]))
     return folder.path
 
 

@@ -2,7 +2,8 @@
 
 Modules: :mod:`.objectives` (tracking residuals and costs), :mod:`.solver`
 (bounded Levenberg-Marquardt on batched rollouts), :mod:`.parameters`
-(stage 2), :mod:`.coefficients` (stage 3), :mod:`.results` (the one
+(stage 2; its Levenberg-Marquardt runs from the starts and restarts in
+:mod:`.starts`), :mod:`.coefficients` (stage 3), :mod:`.results` (the one
 :class:`StageResult`), :mod:`.status` (why an optimiser stopped).
 """
 

@@ -40,10 +40,11 @@ from scipy.signal import lfilter
 from ..character.filters import TAU_ACT, TAU_NE, activation_filter, filter_coefficients
 from ..character.simulate import Simulator
 from ..errors import InputError, SolverError, SynergyWarning
+from ..logs import get_logger
 from ..metrics import cross_correlation
 from ..progress import CancelToken, ProgressCallback, no_progress
 from .objectives import UNSTABLE_COST, Trial, check_inputs, costs, poll, r2_of, tracking_residuals
-from .results import StageResult, simulated_stage
+from .results import StageResult, log_result, simulated_stage
 from .solver import least_squares
 from .status import Outcome, Status
 
@@ -53,6 +54,7 @@ from .status import Outcome, Status
 SHAPE_PENALTY = 2.0
 LEVEL_PENALTY = 0.5
 GAIN_BOUND = 3.0  # |theta| <= 3: each gain within e^-3 to e^3 of the recorded C(t)
+log = get_logger(__name__)
 
 
 def inverse_activation_filter(
@@ -126,6 +128,8 @@ def _horizon(trial: Trial, w, c, options: dict, cancel, progress) -> tuple[np.nd
                    options["tau_act"], options["tau_ne"])  # fmt: skip
     lam = np.sqrt(options["regularisation"])
     weight = np.ones(len(trial.sim.muscle_dofs))
+    log.info("stage 3, coefficients (horizon): %d gains (%d synergies x %d knots), at most %d iterations, step %g s",
+             gains.n, gains.n_syn, gains.k, options["max_iterations"], trial.sim.timestep)  # fmt: skip
 
     def rollout(theta: np.ndarray):
         return trial.sim.run_batch(np.einsum("mn,bnt->bmt", w, gains.filtered(theta)), rate_hz=trial.rate_hz)
@@ -154,7 +158,10 @@ def _horizon(trial: Trial, w, c, options: dict, cancel, progress) -> tuple[np.nd
         balanced = fit(out.x, max(2, options["max_iterations"] // 3), 0.75, 1.0)
         weight = np.ones_like(weight)
         again = dof_errors(balanced.x)
-        if again.max() < first.max() and again.sum() <= 1.25 * first.sum():
+        kept = again.max() < first.max() and again.sum() <= 1.25 * first.sum()
+        log.info("balancing pass %s: worst DoF cost %.4g -> %.4g, total %.4g -> %.4g", "kept" if kept else "not kept",
+                 first.max(), again.max(), first.sum(), again.sum())  # fmt: skip
+        if kept:
             out = replace(balanced, log=out.log + balanced.log, evaluations=out.evaluations + balanced.evaluations,
                           start_cost=out.start_cost, message=balanced.message + " (after a balancing pass)")  # fmt: skip
         else:
@@ -178,6 +185,8 @@ def _greedy(
     state, raw = sim.initial_state, np.zeros_like(c)
     cmax, n_eval, all_ok, fd_step = max(1.0, 2.0 * float(c.max())), 0, True, 1e-4
     n_ctrl = min(n, (sim.n_steps - 1) // period)
+    log.info("stage 3, coefficients (greedy): %d control samples, %d synergies, look-ahead %d steps",
+             n_ctrl, n_syn, look)  # fmt: skip
     for j in range(n_ctrl):
         poll(cancel)
         start = j * period
@@ -275,18 +284,7 @@ def optimise_coefficients(
     else:
         raw, outcome = _greedy(sim, w, c, rate_hz, lookahead_s, cancel, report)
         final = activation_filter(raw, 1.0 / rate_hz, tau_act, tau_ne)
-    cost, failure, _ = _cost(trial, w, final)
-    status, message, notes = outcome.status, outcome.message, []
-    if failure:
-        status, message = Status.DIVERGED, f"the optimised C(t) blew up at the simulator's step ({failure})"
-    if not cost < cost0:
-        notes.append(
-            f"made the fit worse (cost {cost:.4g} vs {cost0:.4g}); the recorded coefficients are kept"
-        )
-        warnings.warn(f"{stage} {notes[-1]}", SynergyWarning, stacklevel=2)
-        final, raw, cost = c.copy(), c.copy(), cost0
-    if not status.ok:
-        warnings.warn(f"{stage}: {message}", SynergyWarning, stacklevel=2)
+    final, raw, cost, status, message, notes = _judge(stage, trial, w, c, (final, raw), cost0, outcome)
     fields = dict(n_evaluations=outcome.evaluations, log=outcome.log, method=method, r2_before=r2_before,
                   cost_before=cost0, notes=notes)  # fmt: skip
     try:
@@ -300,5 +298,25 @@ def optimise_coefficients(
         result = simulated_stage("coefficients", trial, w, c, t0, raw_coefficients=c.copy(), status=Status.DIVERGED,
                                  message=message, cost=cost0,
                                  correlation=cross_correlation(c, c, rate_hz, max_lag_s=0.5), **fields)  # fmt: skip
+    log_result(3, stage, result)
     progress(1.0, stage)
     return result
+
+
+def _judge(stage: str, trial: Trial, w, c, fit: tuple, cost0: float, outcome: Outcome):
+    """The fit ``(filtered, raw)`` at the simulator's own step: kept only if better than the
+    recorded C(t) ``c``; returns (filtered, raw, cost, status, message, notes)."""
+    final, raw = fit
+    cost, failure, _ = _cost(trial, w, final)
+    status, message, notes = outcome.status, outcome.message, []
+    if failure:
+        status, message = Status.DIVERGED, f"the optimised C(t) blew up at the simulator's step ({failure})"
+    if not cost < cost0:
+        notes.append(
+            f"made the fit worse (cost {cost:.4g} vs {cost0:.4g}); the recorded coefficients are kept"
+        )
+        warnings.warn(f"{stage} {notes[-1]}", SynergyWarning, stacklevel=3)
+        final, raw, cost = c.copy(), c.copy(), cost0
+    if not status.ok:
+        warnings.warn(f"{stage}: {message}", SynergyWarning, stacklevel=3)
+    return final, raw, cost, status, message, notes

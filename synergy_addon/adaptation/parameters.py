@@ -18,7 +18,8 @@ The solver is MuJoCo's bounded Levenberg-Marquardt
 throws, its finite differences in one batched rollout per Jacobian, on a 2 ms
 step (``search_timestep_s``; the result is evaluated at the simulator's own
 step). ``starts > 1`` runs it from the best points of an unscrambled Sobol
-design as well (the same for every seed) and keeps the best.
+design as well (the same for every seed) and keeps the best (:mod:`.starts`: the
+starts and the restarts).
 
 ``mode="per_dof"`` is the paper's procedure: each DoF alone with only its
 muscles (the others driven by the recording) and no passive joint terms.
@@ -32,6 +33,7 @@ Public API:
 
 from __future__ import annotations
 
+import logging
 import time
 import warnings
 from dataclasses import replace
@@ -41,10 +43,11 @@ import numpy as np
 from ..character.muscles import MuscleSet
 from ..character.simulate import Simulator
 from ..errors import InputError, SolverError, SynergyWarning
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress
-from .objectives import Trial, check_inputs, costs, tracking_residuals
-from .results import StageResult, simulated_stage
-from .solver import least_squares
+from .objectives import Trial, check_inputs, costs, r2_of
+from .results import StageResult, log_result, simulated_stage
+from .starts import fit_parameters
 from .status import Outcome, Status
 
 # Search bounds beyond the paper's (F_o > 0, moment-arm sign, |qr| <= 180 deg).
@@ -54,10 +57,8 @@ OPTIMAL_ANGLE_MARGIN = 0.5  # rad beyond the DoF's range
 MAX_DAMPING = 5.0  # N m s/rad
 MAX_STIFFNESS = 20.0  # N m/rad
 STIFFNESS_UNIT = 10.0  # the stiffness variable is in units of 10 N m/rad (x_scale near 1)
-# Restarts: while the worst DoF's r^2 on the calibration throws stays below this, up to
-# ``restarts`` more runs start from the best points of the Sobol design.
-RESTART_BELOW_R2 = 0.95
 TAU_RANGE_S = (0.005, 0.150)  # activation and deactivation time constants (log-scaled variables)
+log = get_logger(__name__)
 
 
 class ParameterSpace:
@@ -157,129 +158,6 @@ def identifiable(muscles: MuscleSet) -> dict[str, dict[str, float]]:
     }
 
 
-def _residual_function(space: ParameterSpace, trials: list[Trial], activations: list[np.ndarray]):
-    """``X (n, B) -> (R (m, B), ok (B,), failures)`` over all trials (mean of their costs)."""
-    weight = 1.0 / np.sqrt(len(trials))
-
-    def residual(x: np.ndarray):
-        sets = [space.decode(col) for col in x.T]
-        parts, ok, failures = [], np.ones(x.shape[1], dtype=bool), [""] * x.shape[1]
-        for trial, a in zip(trials, activations):
-            res = trial.sim.run_batch(a, muscle_sets=sets, rate_hz=trial.rate_hz)
-            parts.append(tracking_residuals(trial, res.q, res.stable) * weight)
-            for k in np.flatnonzero(~res.stable):
-                if ok[k]:
-                    failures[k] = f"throw '{trial.label}': {res.failure[k]}"
-            ok &= res.stable
-        return np.concatenate(parts, axis=1).T, ok, failures
-
-    return residual
-
-
-class _Design:
-    """The stable points of the unscrambled Sobol design, best first: evaluated in one batched
-    call when first asked for, then shared by the starts and the restarts."""
-
-    def __init__(self, space: ParameterSpace, residual, n_points: int) -> None:
-        self.space, self.residual, self.n_points = space, residual, n_points
-        self._ranked: list[np.ndarray] | None = None
-
-    @property
-    def evaluations(self) -> int:
-        return self.n_points if self._ranked is not None else 0
-
-    def best(self, skip: int, count: int) -> list[np.ndarray]:
-        if count <= 0 or self.n_points <= 0:
-            return []
-        if self._ranked is None:
-            points = self.space.design(self.n_points)
-            r, ok, _ = self.residual(points.T)
-            cost = np.where(ok, np.sum(r**2, axis=0), np.inf)
-            self._ranked = [points[k] for k in np.argsort(cost) if np.isfinite(cost[k])]
-        return self._ranked[skip : skip + count]
-
-
-def _starts(x0: np.ndarray, starts: int, design: _Design, *, x0_stable: bool = True) -> list[np.ndarray]:
-    """``x0`` and the best ``starts - 1`` stable points of the design.
-
-    When ``x0`` itself blows up, the best stable design points replace it (at least one).
-    """
-    wanted = starts - 1 if x0_stable else max(starts, 1)
-    return ([x0] if x0_stable else []) + design.best(0, wanted)
-
-
-def _worst_r2(trials: list[Trial], w, cs, muscles: MuscleSet) -> float:
-    """The lowest r^2 over the DoF, each DoF's mean over the throws (-inf where one blew up)."""
-    total = 0.0
-    for trial, c in zip(trials, cs):
-        res = trial.sim.run_batch((w @ c)[None], muscle_sets=[muscles], rate_hz=trial.rate_hz)
-        if not res.stable[0]:
-            return -np.inf
-        total = total + costs(res.q, trial.target, per_dof=True)[0]
-    return float(1.0 - np.max(total / len(trials)))
-
-
-def _restarts(trials, w, cs, space: ParameterSpace, residual, best: Outcome, used: int, *, restarts: int,
-              design: _Design, max_evaluations: int, max_iterations: int, ftol: float, cancel,
-              skip: int = 0) -> tuple[Outcome, int]:  # fmt: skip
-    """Further Levenberg-Marquardt runs, each with the full budget, from the best points of the
-    Sobol design (after the ``skip`` already used), while some DoF stays below ``RESTART_BELOW_R2``
-    (a local minimum: several starts where the landscape needs them); the best is kept."""
-    worst = _worst_r2(trials, w, cs, space.decode(best.x))
-    if restarts <= 0 or worst >= RESTART_BELOW_R2:
-        return best, used
-    before = design.evaluations
-    points = design.best(skip, restarts)
-    used += design.evaluations - before
-    for k, x_start in enumerate(points, 1):
-        out = least_squares(residual, x_start, space.lower, space.upper, max_iterations=max_iterations,
-                            max_evaluations=max_evaluations, ftol=ftol, x_scale=space.scale,
-                            cancel=cancel)  # fmt: skip
-        used += out.evaluations
-        if out.cost < best.cost:
-            best = replace(out, start_cost=best.start_cost, log=best.log + out.log,
-                           message=f"{out.message} (restart {k} of {len(points)} from the design: the worst "
-                                   f"DoF was below r2 {RESTART_BELOW_R2:g})")  # fmt: skip
-            worst = _worst_r2(trials, w, cs, space.decode(best.x))
-        if worst >= RESTART_BELOW_R2:
-            break
-    return best, used
-
-
-def _fit(trials: list[Trial], w, cs, space: ParameterSpace, *, starts: int, design: int,
-         max_evaluations: int, max_iterations: int, ftol: float, cancel, progress,
-         restarts: int = 0) -> Outcome:  # fmt: skip
-    """Levenberg-Marquardt from each start (the budget shared), the best kept.
-
-    A literature start that blows up is replaced by the best stable points of the design.
-    """
-    residual = _residual_function(space, trials, [w @ c for c in cs])
-    x0 = space.encode(space.muscles)
-    _, ok0, failure0 = residual(x0[:, None])
-    sobol = _Design(space, residual, design)
-    candidates = _starts(x0, starts, sobol, x0_stable=bool(ok0[0]))
-    used = 1 + sobol.evaluations
-    best: Outcome | None = None
-    for i, x_start in enumerate(candidates):
-        share = (max_evaluations - used) // (len(candidates) - i)
-        out = least_squares(residual, x_start, space.lower, space.upper, max_iterations=max_iterations,
-                            max_evaluations=max(share, 2), ftol=ftol, x_scale=space.scale, cancel=cancel,
-                            progress=lambda f, i=i: progress((i + f) / len(candidates)))  # fmt: skip
-        used += out.evaluations
-        if best is None or out.cost < best.cost:
-            best = replace(out, start_cost=best.start_cost if best is not None else out.start_cost)
-    if best is None:
-        return Outcome(x0, np.inf, Status.DIVERGED, f"diverged: the start and every design point blew up "
-                       f"(first: {failure0[0]})", used)  # fmt: skip
-    best, used = _restarts(trials, w, cs, space, residual, best, used, restarts=restarts, design=sobol,
-                           max_evaluations=max_evaluations, max_iterations=max_iterations, ftol=ftol,
-                           cancel=cancel, skip=len(candidates) - int(ok0[0]))  # fmt: skip
-    if not ok0[0]:
-        best.message += f" (the literature start blew up: {failure0[0]}; started from the design instead)"
-    best.evaluations = used
-    return best
-
-
 def _coarse_trials(trials: list[Trial], timestep_s: float | None) -> list[Trial]:
     """The same throws on a coarser step for the search (unchanged when not coarser)."""
     if timestep_s is None or timestep_s <= trials[0].sim.timestep * (1 + 1e-9):
@@ -320,7 +198,8 @@ def _per_dof(
         space = ParameterSpace(
             sub_trials[0].sim.muscles, _ranges(trials[0].sim), max_torque_ratio=ratio, passive=False
         )
-        fit = _fit(
+        log.info("DoF %s (%d of %d): %d muscles, %d parameters", dof, k + 1, len(dofs), len(rows), space.n)
+        fit = fit_parameters(
             sub_trials,
             w[rows],
             cs,
@@ -374,7 +253,7 @@ def optimise_parameters(
             the best ``starts - 1`` of ``design`` Sobol points.
         restarts: at most this many further runs (the full budget each, from the best
             points of the design) while the worst DoF's r^2 on the calibration throws
-            stays below ``RESTART_BELOW_R2``.
+            stays below :data:`.starts.RESTART_BELOW_R2`.
         passive: calibrate the joints' damping, stiffness and spring angle too.
         activation: calibrate the activation and deactivation time constants too
             (only where ``sim`` has activation dynamics).
@@ -398,10 +277,13 @@ def optimise_parameters(
     options = dict(starts=starts, design=design, restarts=restarts, max_evaluations=max_evaluations,
                    max_iterations=max_iterations, ftol=ftol, cancel=cancel)  # fmt: skip
     report = lambda f: progress(0.95 * f, stage)  # noqa: E731
+    space = None  # per DoF: one space per DoF (_per_dof)
     if mode == "joint":
         space = ParameterSpace(initial, _ranges(sim), max_torque_ratio=max_torque_ratio, passive=passive,
                                activation=activation and sim.activation_dynamics)  # fmt: skip
-        outcome = _fit(coarse, w, cs, space, progress=report, **options)
+    _log_start(stage, space, trials, cost0, coarse[0].sim.timestep, options)
+    if space is not None:
+        outcome = fit_parameters(coarse, w, cs, space, progress=report, **options)
         fitted = space.decode(outcome.x) if outcome.status is not Status.DIVERGED else initial
     else:
         fitted, outcome = _per_dof(coarse, w, cs, initial, options, max_torque_ratio, report)
@@ -410,8 +292,26 @@ def optimise_parameters(
     result = _replayed_stage(stage, replay, w, c, t0, judged, n_evaluations=outcome.evaluations, log=outcome.log,
                              initial_muscles=initial, method=mode, cost_before=cost0,
                              r2_before=_r2_start(sim, w, c, rate_hz, initial, failure0))  # fmt: skip
+    _log_end(stage, result, activation=space is not None and space.activation)
     progress(1.0, stage)
     return result
+
+
+def _log_end(stage: str, result: StageResult, activation: bool) -> None:
+    log_result(2, stage, result)
+    if activation:
+        log.info("stage 2, %s: calibrated tau_act %.1f ms, tau_deact %.1f ms (start %.1f ms, %.1f ms)", stage,
+                 1e3 * result.muscles.tau_act, 1e3 * result.muscles.tau_deact,
+                 1e3 * result.initial_muscles.tau_act, 1e3 * result.initial_muscles.tau_deact)  # fmt: skip
+
+
+def _log_start(stage: str, space: ParameterSpace | None, trials: list[Trial], cost0: float, step_s, options):
+    if log.isEnabledFor(logging.INFO):
+        log.info("stage 2, %s: %s parameters on %d calibration throw(s) (%s), start cost %.4g; budget %d simulations, "
+                 "%d iterations per run, %d start(s), up to %d restart(s), search step %g s", stage,
+                 "per-DoF" if space is None else space.n, len(trials), ", ".join(t.label for t in trials), cost0,
+                 options["max_evaluations"], options["max_iterations"], options["starts"], options["restarts"],
+                 step_s)  # fmt: skip
 
 
 def _replayed_stage(stage: str, replay: Trial, w, c, t0: float, judged: tuple, **fields) -> StageResult:
@@ -458,8 +358,6 @@ def _judge(stage: str, trials, w, cs, fitted: MuscleSet, initial: MuscleSet, cos
 
 
 def _r2_start(sim: Simulator, w, c, rate_hz, initial: MuscleSet, failure: str) -> dict[str, float]:
-    from .objectives import r2_of
-
     res = sim.run_batch((w @ c)[None], muscle_sets=[initial], rate_hz=rate_hz)
     trial = Trial(sim, c, rate_hz)
     return r2_of(trial, res.q[0] if res.stable[0] else None)

@@ -3,7 +3,9 @@
 ``time_s`` is always the simulation time of each step (recording time,
 seconds) and ``seconds`` always the wall-clock time the stage took.
 
-Public API: :class:`StageResult`, :func:`simulated_stage(name, trial, W, C, ...)`.
+Public API: :class:`StageResult`, :func:`simulated_stage(name, trial, W, C, ...)`,
+:func:`log_result(number, stage, result)` (the stage's outcome at INFO), :class:`PerDof` (a value per
+DoF, formatted only when a record is written).
 """
 
 from __future__ import annotations
@@ -14,9 +16,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..character.muscles import MuscleSet
+from ..logs import get_logger
 from ..metrics import CrossCorrelation
 from .objectives import Trial, r2_of
 from .status import IterationLog, Status
+
+log = get_logger(__name__)
 
 
 @dataclass
@@ -112,3 +117,25 @@ def simulated_stage(
         controls=res.controls,
         **fields,
     )
+
+
+class PerDof:
+    """DoF -> value as ``shoulder_flex 0.972, elbow_flex 0.910`` for a log record (formatted only when written)."""
+
+    __slots__ = ("values",)
+
+    def __init__(self, values: dict[str, float]) -> None:
+        self.values = values
+
+    def __str__(self) -> str:
+        return ", ".join(f"{dof} {value:.3f}" for dof, value in self.values.items()) or "none"
+
+
+def log_result(number: int, stage: str, result: StageResult) -> None:
+    """Stage ``number``'s outcome at INFO: status and its sentence, cost before and after, r^2 per DoF."""
+    status = result.status.value if result.status is not None else "none"
+    log.info("stage %d, %s: %s (%s); cost %.4g -> %.4g (sum of 1 - r2 over the DoF), %d simulations, %.1f s",
+             number, stage, status, result.message, result.cost_before, result.cost, result.n_evaluations,
+             result.seconds)  # fmt: skip
+    log.info("stage %d, %s: r2 per DoF %s (before: %s)", number, stage, PerDof(result.r2),
+             PerDof(result.r2_before))  # fmt: skip

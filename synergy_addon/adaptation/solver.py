@@ -24,14 +24,18 @@ Public API: :func:`least_squares(residual, x0, lower, upper, ...) -> Outcome`.
 from __future__ import annotations
 
 import io
+import logging
 import time
 from collections.abc import Callable
 
 import numpy as np
 
+from ..logs import get_logger
 from ..progress import CancelToken
 from .objectives import poll
 from .status import IterationLog, Outcome, Status
+
+log = get_logger(__name__)
 
 
 class _Stop(Exception):
@@ -69,6 +73,40 @@ class _Tracker:
             # A perturbation that blew up says nothing about the slope: treat it as flat.
             r[:, ~ok] = self.last
         return r
+
+
+class _Iterations:
+    """MuJoCo's iteration callback: one :class:`IterationLog` each (and a DEBUG record), the
+    progress, and the stop when the cost fell too little over the last ``window`` iterations
+    (``t0``: when the optimiser started, ``time.perf_counter()``)."""
+
+    def __init__(self, track: _Tracker, t0: float, budget: tuple[int, int], tolerances: tuple[float, float, int],
+                 progress: Callable[[float], None] | None) -> None:  # fmt: skip
+        self.track, self.t0, self.progress = track, t0, progress
+        (self.max_iterations, self.max_evaluations), (self.ftol, self.atol, self.window) = budget, tolerances
+        self.log: list[IterationLog] = []
+        self.debug = log.isEnabledFor(logging.DEBUG)
+
+    def __call__(self, trace) -> None:
+        entry, iterations, count = trace[-1], self.log, self.track.count
+        iterations.append(IterationLog(len(iterations), float(entry.objective) * 2.0, count,
+                                       float(entry.regularizer), time.perf_counter() - self.t0))  # fmt: skip
+        if self.debug:
+            step = float(np.linalg.norm(entry.step)) if entry.step is not None else float("nan")
+            log.debug("iteration %d: cost %.6g, step %.3g, damping %.3g, %d simulations, %.2f s",
+                      len(iterations), iterations[-1].cost, step, entry.regularizer, count,
+                      iterations[-1].seconds)  # fmt: skip
+        if self.progress is not None:
+            self.progress(min(1.0, max(len(iterations) / self.max_iterations, count / self.max_evaluations)))
+        window = self.window
+        if len(iterations) > window:
+            before, now = iterations[-1 - window].cost, iterations[-1].cost
+            if before - now <= max(self.ftol * before, self.atol * window):
+                raise _Stop(
+                    Status.CONVERGED,
+                    f"converged: the cost fell by {before - now:.2g} over the last {window} iterations "
+                    f"(less than {100 * self.ftol:g} % or {self.atol:g} per iteration)",
+                )
 
 
 def _status_from_text(text: str) -> tuple[Status, str]:
@@ -125,30 +163,9 @@ def least_squares(
     if not np.isfinite(start_cost):
         problem = track.failures[-1] if track.failures else "the start is not finite"
         return Outcome(x0, np.inf, Status.DIVERGED, f"diverged at the start: {problem}", track.count)
-    log: list[IterationLog] = []
-
-    def callback(trace) -> None:
-        entry = trace[-1]
-        log.append(
-            IterationLog(
-                len(log),
-                float(entry.objective) * 2.0,
-                track.count,
-                float(entry.regularizer),
-                time.perf_counter() - t0,
-            )
-        )
-        if progress is not None:
-            progress(min(1.0, max(len(log) / max_iterations, track.count / max_evaluations)))
-        if len(log) > window:
-            before, now = log[-1 - window].cost, log[-1].cost
-            if before - now <= max(ftol * before, atol * window):
-                raise _Stop(
-                    Status.CONVERGED,
-                    f"converged: the cost fell by {before - now:.2g} over the last {window} iterations "
-                    f"(less than {100 * ftol:g} % or {atol:g} per iteration)",
-                )
-
+    log.debug("Levenberg-Marquardt on %d variables: start cost %.6g, budget %d simulations, %d iterations",
+              x0.size, start_cost, max_evaluations, max_iterations)  # fmt: skip
+    callback = _Iterations(track, t0, (max_iterations, max_evaluations), (ftol, atol, window), progress)
     out = io.StringIO()
     try:
         minimize.least_squares(
@@ -163,4 +180,8 @@ def least_squares(
         message += (
             f"; {len(track.failures)} trial step(s) blew up and were rejected (first: {track.failures[0]})"
         )
-    return Outcome(track.best_x, track.best_cost, status, message, track.count, log, start_cost=start_cost)
+    log.debug("Levenberg-Marquardt stopped: %s; cost %.6g -> %.6g after %d simulations",
+              message, start_cost, track.best_cost, track.count)  # fmt: skip
+    return Outcome(
+        track.best_x, track.best_cost, status, message, track.count, callback.log, start_cost=start_cost
+    )

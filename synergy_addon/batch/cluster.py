@@ -23,8 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..logs import get_logger
 from .session import MAX_STARTS, SessionSpec, failed_record, starts
 
+log = get_logger(__name__)
 ADDRESS_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
 
 
@@ -86,6 +88,7 @@ def run_cluster(
     from distributed.scheduler import KilledWorker
 
     client = connect(scheduler)
+    log.info("Dask scheduler %s: %d sessions submitted, one rollout thread each", scheduler, len(specs))
     try:
         futures = {_submit(client, task, s): s for s in specs}
         last_tick = 0.0
@@ -100,6 +103,8 @@ def run_cluster(
                     yield fut.result()
                 except KilledWorker as exc:
                     if starts(spec) < MAX_STARTS:
+                        log.info("session '%s': the scheduler gave up on its worker (%s); submitted again",
+                                 spec.name, exc)  # fmt: skip
                         futures[_submit(client, task, spec)] = spec
                     else:
                         yield failed_record(

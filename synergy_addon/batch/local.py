@@ -20,7 +20,10 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from ..errors import Terminated
+from ..logs import get_logger
 from .session import MAX_STARTS, SessionSpec, failed_record
+
+log = get_logger(__name__)
 
 
 def default_workers() -> int:
@@ -103,6 +106,9 @@ def run_local(
             while queue and len(running) < max(1, workers):
                 spec, attempt = queue.popleft()
                 job = _Running(ctx, task, spec, attempt)
+                log.debug(
+                    "session '%s': worker process %d started (start %d)", spec.name, job.process.pid, attempt
+                )
                 running[job.process.sentinel] = job
             if on_tick is not None:
                 on_tick(len(running))
@@ -118,6 +124,8 @@ def run_local(
                 if job.record is not None:
                     yield job.record
                 elif job.attempt < MAX_STARTS:
+                    log.info("session '%s': its worker process ended without a result (%s); starting it again",
+                             job.spec.name, describe_exit(job.process.exitcode))  # fmt: skip
                     queue.appendleft((job.spec, job.attempt + 1))
                 else:
                     how = describe_exit(job.process.exitcode)

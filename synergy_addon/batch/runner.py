@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..logs import get_logger
 from ..outputs import reserve, write_text_atomic
 from ..progress import TerminalProgress
 from .plan import Plan, load_plan, session_hash
@@ -36,6 +37,7 @@ from .table import write_table
 
 BATCH_FILE = "batch.json"
 BATCH_FORMAT = "synergy-control/batch"
+log = get_logger(__name__)
 
 
 @dataclass
@@ -184,6 +186,9 @@ def _run(plan: Plan, out: Path, scheduler, workers, force, plots, task, progress
     _write_plan(plan, out, specs, records)
     bar = _Progress(len(specs), progress, stream)
     workers = min(workers or default_workers(), max(len(specs), 1))
+    skipped = sum(bool(r.get("skipped")) for r in records.values())
+    log.info("batch of %d sessions into %s: %d to solve, %d up to date, %d with an unreadable config",
+             len(plan.sessions), out, len(specs), skipped, len(records) - skipped)  # fmt: skip
 
     def on_tick(running: int) -> None:
         bar.running = running
@@ -201,6 +206,7 @@ def _run(plan: Plan, out: Path, scheduler, workers, force, plots, task, progress
             bar.done += 1
             bar.running = max(bar.running - 1, 0)
             bar.failed += record["status"] != "ok"
+            _log_record(record, bar.done, bar.total)
             bar.show()
             files = write_table([row for r in ordered() for row in r["rows"]], out)
     finally:
@@ -209,6 +215,19 @@ def _run(plan: Plan, out: Path, scheduler, workers, force, plots, task, progress
         records.setdefault(s.name, failed_record(s, "the batch stopped before this session finished"))
     files = write_table([row for r in ordered() for row in r["rows"]], out)
     return BatchResult(out_dir=out, records=ordered(), files=files, seconds=time.perf_counter() - t0)
+
+
+def _log_record(record: dict, done: int, total: int) -> None:
+    if record["status"] == "ok":
+        log.info(
+            "session '%s' solved in %.1f s (%d of %d)",
+            record["name"],
+            record.get("seconds", 0.0),
+            done,
+            total,
+        )
+    else:
+        log.info("session '%s' failed (%d of %d): %s", record["name"], done, total, record.get("error", ""))
 
 
 def _records(specs, task, scheduler, workers, on_tick):
@@ -232,6 +251,7 @@ def _records(specs, task, scheduler, workers, on_tick):
     # one process forked per session: each starts with the solver imported
     warm_up(plots=any(s.plots for s in specs))
     threads = pool_threads(workers)
+    log.info("local pool: %d worker processes, %d rollout thread(s) per session", workers, threads)
     return run_local([replace(s, threads=threads) for s in specs], task, workers, on_tick=on_tick)
 
 

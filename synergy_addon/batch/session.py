@@ -47,10 +47,12 @@ from typing import Any
 
 from ..config import SolveConfig
 from ..errors import SynergyError
+from ..logs import get_logger
 
 RECORD_FILE = "batch_session.json"
 RECORD_FORMAT = "synergy-control/batch-session"
 MAX_STARTS = 2  # the first try and one retry
+log = get_logger(__name__)
 THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of each simulator (character.rollouts.default_threads)
 
 # What a solve imports on first use (about 700 modules, mostly scipy's; 1 to 2 s of CPU): imported
@@ -415,6 +417,8 @@ def run_session(spec: SessionSpec, fault: Callable[[SessionSpec, int], None] | N
             fault(spec, attempt)
         with one_blas_thread(), rollout_threads(spec.threads), roomy_malloc():
             where["threads"] = session_threads()
+            log.debug("session '%s' starts on %s (process %d, start %d, %d rollout threads)", spec.name,
+                      where["host"], where["pid"], attempt, where["threads"])  # fmt: skip
             record = _solve(spec, t0, where)
     except SynergyError as exc:
         record = failed_record(spec, str(exc), time.perf_counter() - t0)

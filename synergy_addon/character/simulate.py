@@ -33,6 +33,8 @@ Public API:
 * :class:`SimulationResult` (time_s, dof_names, q, qdot, target, muscle_dofs,
   activations, controls, actuator_names; ``muscle_q``, ``write_controls(path)``)
 * :func:`reduced_skeleton(skeleton, dofs)`, :func:`replay(model, initial_qpos, initial_qvel, controls)`
+* :func:`derived_simulators()`: simulators built inside announce themselves at DEBUG, not INFO
+  (each simulator logs its model, DoF, muscles and step when built)
 
 Those types and functions live in :mod:`.runs` (and are importable from here);
 the recorded targets and the drives' feed-forward in :mod:`.drives`; the
@@ -42,7 +44,10 @@ rollout machinery (threads, control interpolation, eq. 6 per rollout) in
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import copy
+import logging
 import os
 import tempfile
 import warnings
@@ -51,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SolverError, SynergyWarning
+from ..logs import get_logger
 from ..recording import JointTrajectory
 from .drives import check_motion, feed_forward, missing_message, recorded_targets, replay_window
 from .mjcf import (
@@ -79,12 +85,26 @@ __all__ = [
     "Character",
     "SimulationResult",
     "Simulator",
+    "derived_simulators",
     "reduced_skeleton",
     "replay",
 ]
 
+log = get_logger(__name__)
 TRACKING_LIMIT_RAD = np.deg2rad(5.0)  # a driven DoF further than this from the recording: unstable
 TRACKING_LIMIT_M = 0.05
+_DERIVED = contextvars.ContextVar("synergy_derived_simulators", default=False)
+
+
+@contextlib.contextmanager
+def derived_simulators():
+    """Simulators built inside say so at DEBUG instead of INFO: copies of a model already
+    announced (another step or muscle table for a search, a turned body for a throw)."""
+    token = _DERIVED.set(True)
+    try:
+        yield
+    finally:
+        _DERIVED.reset(token)
 
 
 class Simulator:
@@ -150,6 +170,7 @@ class Simulator:
         self.target = self.q_desired[self._muscle_rows]
         self._build_model(drive_frequency)
         self._prepare_rollouts()
+        self._log_built()
 
     # ---- set-up -------------------------------------------------------------------------
 
@@ -179,6 +200,19 @@ class Simulator:
         # held, and the result depends on the run's history and thread count.
         self._warmstart = np.zeros((1, self.model.nv))
 
+    def _log_built(self) -> None:
+        level = logging.DEBUG if _DERIVED.get() else logging.INFO
+        if not log.isEnabledFor(level):
+            return
+        log.log(
+            level,
+            "model built: %d DoF (%d driven by muscles: %s), %d muscles, timestep %g s, "
+            "window %.3f to %.3f s (%d steps), %s, %d rollout thread(s)",
+            len(self.dof_names), len(self.muscle_dofs), ", ".join(self.muscle_dofs),
+            len(self.muscles.muscles), self.timestep, self.start_s, self.time_s[-1], self.n_steps,
+            "activation dynamics" if self.activation_dynamics else "no activation dynamics", self.nthread,
+        )  # fmt: skip
+
     def control_time_s(self, rate_hz: float) -> np.ndarray:
         """Times of control samples at ``rate_hz`` covering the replayed window."""
         n = int(np.floor((self.time_s[-1] - self.start_s) * rate_hz + 1e-9)) + 1
@@ -193,9 +227,10 @@ class Simulator:
 
     def with_muscles(self, muscles: MuscleSet, **options) -> Simulator:
         """A simulator of the same motion and window with another muscle table (or options)."""
-        return Simulator(
-            Character(self.character.skeleton, muscles), self.motion, **{**self._options, **options}
-        )
+        with derived_simulators():
+            return Simulator(
+                Character(self.character.skeleton, muscles), self.motion, **{**self._options, **options}
+            )
 
     def models_for(self, muscle_sets: list[MuscleSet]) -> list:
         """One model copy per parameter set (for :meth:`run_batch`)."""

@@ -89,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
 
         stages = [s.strip() for s in args.stages.split(",") if s.strip()]
         # re-check through the loader so the same messages apply
-        loads_config("[solve]\nstages = [" + ", ".join(f'"{s}"' for s in stages) + "]\n")
-        config.solve.stages = stages
+        config.solve.stages = loads_config(
+            "[solve]\nstages = [" + ", ".join(f'"{s}"' for s in stages) + "]\n"
+        ).solve.stages
     out = Path(args.out) if args.out else (config.output.dir or Path.cwd() / "results")
     result, folder = solve(config, out, overwrite=args.overwrite, plots=not args.no_plots)
     print_summary(result, folder)

@@ -12,8 +12,11 @@ from typing import Any
 
 from ..config import SolveConfig, calibration_windows, check_model_names
 from ..errors import ConfigError
+from ..logs import get_logger
 from ..recording import JointTrajectory, Recording
 from .steps import Steps
+
+log = get_logger(__name__)
 
 
 def read_pipeline_emg(config: SolveConfig) -> Recording:
@@ -96,6 +99,13 @@ def read_inputs(config: SolveConfig, steps: Steps) -> Inputs:
     muscles = muscles_for(list(config.emg.muscles)).with_initial(config.muscles)
     steps.part("read")(0.0, "reading EMG")
     emg = read_pipeline_emg(config)
+    log.info(
+        "EMG %s: %d muscle(s) at %g Hz, %.2f s",
+        config.emg.file,
+        len(emg.channels),
+        emg.rate_hz,
+        emg.duration_s,
+    )
     steps.check()
     steps.part("read")(0.5, "reading motion")
     motion = read_pipeline_motion(config, skeleton)
@@ -106,4 +116,8 @@ def read_inputs(config: SolveConfig, steps: Steps) -> Inputs:
                 path=config.source,
                 field=f"motion.dofs.{d}",
             )
-    return Inputs(skeleton, muscles, emg, motion, check_windows(config, emg, motion))
+    log.info("motion %s: %d DoF (%d muscle-driven), %d frames at %g Hz", config.motion.file, len(motion.names),
+             len(muscles.dofs), motion.n_frames, motion.rate_hz)  # fmt: skip
+    windows = check_windows(config, emg, motion)
+    log.info("%d trial window(s), replayed: %d", len(windows), config.trials.replay)
+    return Inputs(skeleton, muscles, emg, motion, windows)

@@ -16,14 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from ..adaptation.results import StageResult
+from ..adaptation.results import PerDof, StageResult
 from ..config import SolveConfig, SolverConfig, calibration_windows, processing_settings
 from ..errors import ConfigError, SolverError, SynergyWarning
+from ..logs import get_logger
 from ..progress import ProgressCallback
 from ..recording import Recording
 from .inputs import Inputs
 from .steps import Steps, timed
 from .throws import Throws
+
+log = get_logger(__name__)
 
 STAGE_TITLES = {
     "raw": "raw synergies, literature parameters",
@@ -81,6 +84,8 @@ def extraction(config: SolveConfig, inputs: Inputs, steps: Steps) -> dict:
     ex = _extract(inputs.emg, settings, inputs.windows, config, steps.part("extract"), steps.cancel)
     if config.trials.names:
         ex["trials"] = replace(ex["trials"], labels=list(config.trials.names))
+    log.info("synergies: N = %d (suggested %d), VAF %.1f %% over %d trial(s) of %d muscles", ex["chosen"].n,
+             ex["suggested"], 100 * ex["chosen"].vaf, ex["trials"].n_trials, len(config.emg.muscles))  # fmt: skip
     return ex
 
 
@@ -108,17 +113,31 @@ def run_stages(
     stages: dict[str, StageResult] = {}
     wanted = config.solve.stages
     if "raw" in wanted:
-        raw = timed(steps, "raw", lambda: _raw_stage(config, replay, W, steps, notes))
+        raw = _logged(steps, "raw", lambda: _raw_stage(config, replay, W, steps, notes))
         stages.update({"raw": raw} if raw is not None else {})
     if "parameters" in wanted:
-        stages["parameters"] = timed(
+        stages["parameters"] = _logged(
             steps, "parameters", lambda: _parameter_stage(config, throws, replay, W, steps)
         )
     if "coefficients" in wanted:
-        stages["coefficients"] = timed(
+        stages["coefficients"] = _logged(
             steps, "coefficients", lambda: _coefficient_stage(config, replay, W, steps)
         )
     return stages
+
+
+def _logged(steps: Steps, name: str, work):
+    """:func:`timed` ``work``, its start and its end (seconds, r^2 per DoF) logged at INFO."""
+    number = list(STAGE_TITLES).index(name) + 1
+    log.info("stage %d (%s) started", number, STAGE_TITLES[name])
+    result = timed(steps, name, work)
+    if result is None:
+        return None
+    if name == "raw":  # stages 2 and 3 log their own r2, before and after (adaptation/)
+        log.info("stage %d finished in %.1f s: r2 per DoF %s", number, steps.timings[name], PerDof(result.r2))
+    else:
+        log.info("stage %d finished in %.1f s", number, steps.timings[name])
+    return result
 
 
 def _raw_stage(config: SolveConfig, replay, W: np.ndarray, steps: Steps, notes: list[str]):

@@ -14,13 +14,17 @@ from typing import Any
 
 import numpy as np
 
+from ..adaptation.results import PerDof
 from ..config import SolveConfig, calibration_windows
 from ..errors import SolverError, SynergyWarning
+from ..logs import get_logger
 from ..metrics import cross_correlation_document
 from ..progress import subrange
 from .stages import stage_options
 from .steps import Steps, named
 from .throws import Throws
+
+log = get_logger(__name__)
 
 
 def validate(
@@ -54,6 +58,7 @@ def validate(
                                             cancel=steps.cancel, **options)  # fmt: skip
             r2["coefficients"] = fit.r2
         for stage, values in r2.items():
+            log.info("validation throw %s, %s: r2 per DoF %s", throws.label(i), stage, PerDof(values))
             for d, v in values.items():
                 out[stage][d].append(float(v))
     return out, [throws.label(i) for i in held_out] if wanted else []
@@ -71,6 +76,8 @@ def compare_models(config: SolveConfig, throws: Throws, trials, steps: Steps) ->
             n_other, config, throws, trials, named(bar, f"{n_other}-synergy model"), steps.cancel
         )
         steps.timings[f"compare_{n_other}"] = time.perf_counter() - t
+        log.info("%d-synergy model: VAF %.1f %%, %.1f s", n_other, 100 * out[n_other]["vaf"],
+                 steps.timings[f"compare_{n_other}"])  # fmt: skip
     return out
 
 

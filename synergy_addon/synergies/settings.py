@@ -9,31 +9,9 @@ field, the choices and the nearest one.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from enum import StrEnum
 
-from ..errors import ConfigError, InputError, nearest
-
-
-class Choice(StrEnum):
-    """An option spelled as in the TOML config and on the command line.
-
-    Members are strings (``Normalisation.PEAK == "peak"``), so files and
-    comparisons keep the plain spelling; :meth:`parse` turns a user's string
-    into a member or refuses it with one sentence listing the choices.
-    """
-
-    @classmethod
-    def parse(cls, value, field: str, what: str | None = None, error: type[InputError] = ConfigError):
-        """The member spelled ``value``; ``error`` (ConfigError) naming ``field`` and the choices otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            choices = [m.value for m in cls]
-            raise error(
-                f"unknown {what or field} {value!r}; use one of {', '.join(choices)}."
-                + nearest(str(value), choices),
-                field=field,
-            ) from None
+from ..choices import Choice
+from ..errors import ConfigError
 
 
 class Normalisation(Choice):

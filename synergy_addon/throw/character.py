@@ -22,9 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..logs import get_logger
 from .aim import pelvis_position
 from .ball import BallSpec
 from .scene import ThrowScene
+
+log = get_logger(__name__)
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,11 @@ class ThrowCharacter:
         # recording time (the EMG's), as the pipeline's simulator uses
         self.motion = replace(motion, start_time_s=motion.start_time_s - config.trials.motion_offset_s)
         self._scenes: dict[int, ThrowScene] = {}
+        log.info("throw character: %d recorded throws, %d synergies of %d muscles, %s, "
+                 "ball of radius %.3f m held by '%s'",
+                 len(self.throws), self.W.shape[1], len(self.muscles.muscles),
+                 "activation dynamics" if self.activation else "no activation dynamics", self.ball.radius_m,
+                 self.ball.hand)  # fmt: skip
 
     # ---- construction ---------------------------------------------------------------------
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..adaptation.objectives import fit_length
 from ..character.rollouts import rollout_controls
+from ..logs import get_logger
 from .aim import turned_motion
 from .ball import BALL_BODY, GRIP, BallSpec, add_ball, flight_path
 
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
     from .character import RecordedThrow, ThrowCharacter
 
 RELEASE_WINDOW_S = 0.06  # the search may release this far either side of the recorded release
+log = get_logger(__name__)
 
 
 @dataclass
@@ -82,21 +84,22 @@ class ThrowScene:
         import mujoco
         from mujoco import rollout
 
-        from ..character.simulate import Character, Simulator
+        from ..character.simulate import Character, Simulator, derived_simulators
 
         self.character, self.throw, self.yaw = character, throw, float(yaw)
         self.pivot = character.pivot(throw.index)
         cfg = character.config
         a, b = throw.window_s
         t_motion = character.motion.time_s
-        self.sim = Simulator(
-            Character(character.skeleton, character.muscles),
-            turned_motion(character.motion, self.yaw, self.pivot),
-            timestep=cfg.solve.timestep_s,
-            start_s=max(a, float(t_motion[0])),
-            stop_s=min(b, float(t_motion[-1])),
-            activation_dynamics=bool(character.activation),
-        )
+        with derived_simulators():  # one per recorded throw and yaw: the character was announced
+            self.sim = Simulator(
+                Character(character.skeleton, character.muscles),
+                turned_motion(character.motion, self.yaw, self.pivot),
+                timestep=cfg.solve.timestep_s,
+                start_s=max(a, float(t_motion[0])),
+                stop_s=min(b, float(t_motion[-1])),
+                activation_dynamics=bool(character.activation),
+            )
         sim = self.sim
         self.rate_hz = character.rate_hz
         self.n_ctrl = len(sim.control_time_s(self.rate_hz))
@@ -122,6 +125,9 @@ class ThrowScene:
         # rollouts start from the model's equality flags, so the released ball has its own model copy
         self.released_model = copy.copy(self.model)
         self.released_model.eq_active0[self.grip_id] = 0
+        log.debug("scene of throw '%s': turned %.2f degrees, %.3f to %.3f s (%d steps), ball held by '%s'",
+                  throw.label, np.rad2deg(self.yaw), self.time_s[0], self.time_s[-1], self.n_steps,
+                  self.ball.hand)  # fmt: skip
 
     def _drive_controls(self) -> np.ndarray:
         """Controls of the drives replaying the recorded body ``(n_steps, n_drives)``."""

@@ -46,11 +46,13 @@ Public API: :class:`ThrowOptions`, :class:`ThrowSolution`,
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..logs import get_logger
 from ..progress import CancelToken, ProgressCallback, no_progress
 from .aim import azimuth, wrap_angle
 from .ball import flight
@@ -59,6 +61,8 @@ from .problem import ThrowProblem as _Problem
 from .replay import landing_of
 from .scene import ThrowMotion
 from .shape import GAIN_SCALE, shape_search
+
+log = get_logger(__name__)
 
 
 @dataclass
@@ -151,7 +155,7 @@ def _line(problem: _Problem, p: np.ndarray, d: np.ndarray, a: np.ndarray, r: int
 
 
 def _refine(
-    problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, log: list
+    problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, trace: list
 ) -> tuple[np.ndarray, bool]:
     """Zero the miss along one direction of the parameters, the ball released at candidate ``r``.
 
@@ -184,7 +188,7 @@ def _refine(
         best, zero = int(np.argmin(np.where(allowed, miss, np.inf))), a.size // 2
         if not allowed[best] or (allowed[zero] and miss[zero] <= miss[best]):
             best = zero
-        log.append({"line": "no root", **_entry(problem, p + a[best] * d, miss[best])})
+        trace.append({"line": "no root", **_entry(problem, p + a[best] * d, miss[best])})
         return p + a[best] * d, False
     j = int(np.argmin(np.where(ok, np.abs(f), np.inf)))
     best_a, best_f = a[j], abs(f[j])
@@ -195,7 +199,7 @@ def _refine(
         fi, oki, mi, _ = _line(problem, p, d, inner, r)
         nlo, nhi = _bracket(inner, fi, oki)
         k = int(np.argmin(np.where(oki, np.abs(fi), np.inf)))
-        log.append({"iteration": it + 1, **_entry(problem, p + inner[k] * d, mi[k])})
+        trace.append({"iteration": it + 1, **_entry(problem, p + inner[k] * d, mi[k])})
         if oki[k] and abs(fi[k]) < best_f:
             best_a, best_f = inner[k], abs(fi[k])
         if nlo is None or best_f < 1e-3:
@@ -246,11 +250,22 @@ def _starts(character: ThrowCharacter, target: np.ndarray, options: ThrowOptions
         for g in sorted(set(labelled), key=lambda d: (abs(d - dist), d))[:3]:
             group = [k for k, d in enumerate(labelled) if d == g]
             costs = {k: cost(k) for k in group}
+            _log_candidates(character, costs, f"the {g:g} m throws")
             yield min(group, key=costs.get), len(group)
     else:
         costs = {k: cost(k) for k in range(len(labelled))}
+        _log_candidates(character, costs, "all throws (their names give no distance)")
         for j, k in enumerate(sorted(costs, key=costs.get)[:3]):
             yield k, len(costs) if j == 0 else 0
+
+
+def _log_candidates(character: ThrowCharacter, costs: dict[int, float], group: str) -> None:
+    """The recorded throws a start is chosen from, with the cost of their recorded C(t)."""
+    if log.isEnabledFor(logging.INFO):
+        text = ", ".join(
+            f"{character.throws[k].label} {v:.4g}" for k, v in sorted(costs.items(), key=lambda i: i[1])
+        )
+        log.info("start candidates among %s (cost with the recorded C(t)): %s", group, text)
 
 
 def _search_from(character, k, target, options, limits, progress, cancel, start=None):
@@ -258,9 +273,9 @@ def _search_from(character, k, target, options, limits, progress, cancel, start=
     timings). ``start``: a found throw's (parameters, release candidate, yaw, log) to go on from with the
     shape search (:func:`_aim_miss`) instead of the grid."""
     n = character.W.shape[1]
-    yaw, p, r, log, rolls, timings, rooted = 0.0, None, 0, [], 0, {}, False
+    yaw, p, r, trace, rolls, timings, rooted = 0.0, None, 0, [], 0, {}, False
     if start is not None:
-        p, r, yaw, log = start[0], start[1], start[2], list(start[3])
+        p, r, yaw, trace = start[0], start[1], start[2], list(start[3])
     max_turn = np.deg2rad(options.max_turn_deg)
     for round_ in range(max(1, options.aim_rounds)):
         t = time.perf_counter()
@@ -272,11 +287,11 @@ def _search_from(character, k, target, options, limits, progress, cancel, start=
             cost = problem.total(ev, grid)
             i, r = np.unravel_index(int(np.argmin(cost)), cost.shape)
             p = grid[i]
-            log.append({"grid": int(grid.shape[0]), **_entry(problem, p, ev["miss"][i, r])})
+            trace.append({"grid": int(grid.shape[0]), **_entry(problem, p, ev["miss"][i, r])})
         # after turning, the miss is zeroed again only where a root was found (else it cannot be)
         if round_ == 0 or (rooted and abs(float(problem.evaluate(p[None], int(r))["signed"][0, r])) > 1e-3):
             reshape = round_ == 0 and start is not None
-            p, r, rooted = _aim_miss(problem, p, int(r), options, cancel, log, reshape=reshape)
+            p, r, rooted = _aim_miss(problem, p, int(r), options, cancel, trace, reshape=reshape)
         rolls += problem.n_rollouts
         timings[f"round_{round_ + 1}"] = time.perf_counter() - t
         C = problem.coefficients(p[None])[0]
@@ -285,24 +300,27 @@ def _search_from(character, k, target, options, limits, progress, cancel, start=
         turn = wrap_angle(azimuth(target - pivot) - azimuth(motion.ball_centre_at_landing - pivot))
         new_yaw = float(np.clip(yaw + turn, -max_turn, max_turn))
         landing = landing_of(motion, problem.scene.ball.radius_m)
+        log.info("throw '%s', aiming round %d: yaw %.2f degrees, lands %.3f m from the target, release at %.3f s",
+                 character.throws[k].label, round_ + 1, np.rad2deg(yaw), np.linalg.norm(landing - target),
+                 motion.release_time_s)  # fmt: skip
         if np.linalg.norm(landing - target) < 1e-3 or abs(new_yaw - yaw) < 1e-7:
             break
         yaw = new_yaw
-    return problem, p, motion, rolls, log, timings
+    return problem, p, motion, rolls, trace, timings
 
 
-def _aim_miss(problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, log, reshape=True):
+def _aim_miss(problem: _Problem, p: np.ndarray, r: int, options: ThrowOptions, cancel, trace, reshape=True):
     """Zero the miss from ``p`` released at candidate ``r``: bisection along the gradient or, where
     the limits stopped it, the shape search over gains, knots and release (:func:`.shape.shape_search`),
     then bisection from there (``reshape``: once, on the best throw found without it; turning
     the body keeps the distance). Returns the parameters, the release candidate and whether a root was
     found."""
     if not (reshape and problem.shape.n_knots and options.shape_iterations):
-        p, rooted = _refine(problem, p, r, options, cancel, log)
+        p, rooted = _refine(problem, p, r, options, cancel, trace)
         return p, r, rooted
     # reshaping goes on from a throw whose miss the bisection could not zero: straight to the search
-    q, r2 = shape_search(problem, p, options, log, cancel)
-    q, rooted = _refine(problem, q, r2, options, cancel, log)
+    q, r2 = shape_search(problem, p, options, trace, cancel)
+    q, rooted = _refine(problem, q, r2, options, cancel, trace)
     old, new = problem.evaluate(p[None], r), problem.evaluate(q[None], r2)
     # keep the shape search's throw only where it comes closer within the limits
     if new["penalty"][0] == 0 and new["miss"][0, r2] < old["miss"][0, r]:
@@ -332,6 +350,8 @@ def throw_at(
     t0 = time.perf_counter()
     limits = character.recorded_range()
     progress(0.0, "nearest recorded throw")
+    log.info("throw search: target %s m, %d recorded throws, tolerance %.3f m, at most %d start(s)",
+             _fmt(target), len(character.throws), options.tolerance_m, options.starts)  # fmt: skip
     timings: dict[str, float] = {}
     best, rolls = None, 0
     for j, (k, used) in enumerate(_starts(character, target, options, limits)):
@@ -351,8 +371,10 @@ def throw_at(
         if error <= options.tolerance_m or j + 1 >= options.starts:
             break
     if best[0] > options.tolerance_m and best[2][0].shape.n_knots and options.shape_iterations:
-        error, k, (problem, p, motion, _, log, _) = best
-        start = (p, int(np.searchsorted(problem.candidates, motion.release_step)), problem.scene.yaw, log)
+        error, k, (problem, p, motion, _, trace, _) = best
+        log.info("no start reached the target (closest %.3f m): the shape search goes on from throw '%s'",
+                 error, character.throws[k].label)  # fmt: skip
+        start = (p, int(np.searchsorted(problem.candidates, motion.release_step)), problem.scene.yaw, trace)
         found = _search_from(
             character, k, target, options, limits, subrange(progress, 0.7, 1.0), cancel, start=start
         )
@@ -363,15 +385,19 @@ def throw_at(
             best = (new_error, k, found)
     timings["total"] = time.perf_counter() - t0
     progress(1.0, "done")
-    _, k, (problem, p, motion, _, log, _) = best
+    _, k, (problem, p, motion, _, trace, _) = best
     return _solution(
-        character, problem, target, k, p, problem.scene.yaw, motion, limits, rolls, timings, log, options
+        character, problem, target, k, p, problem.scene.yaw, motion, limits, rolls, timings, trace, options
     )
 
 
-def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timings, log, options):
+def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timings, trace, options):
     landing = landing_of(motion, problem.scene.ball.radius_m)
     error = float(np.linalg.norm(landing - target))
+    log.info("throw found from '%s': lands %.3f m from the target (%s), yaw %.2f degrees, release at %.3f s "
+             "at %.2f m/s; %d rollouts in %.1f s", character.throws[k].label, error,
+             "reached" if error <= options.tolerance_m else "out of reach", np.rad2deg(yaw),
+             motion.release_time_s, np.linalg.norm(motion.release_vel), rolls, timings.get("total", 0.0))  # fmt: skip
     recorded = problem.scene.recorded_C
     corr = np.array([_pearson(recorded[i], motion.coefficients[i]) for i in range(recorded.shape[0])])
     q = motion.muscle_q
@@ -407,7 +433,7 @@ def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timi
         recorded_range_rad=limits,
         n_rollouts=int(rolls),
         timings_s=timings,
-        log=log,
+        log=trace,
     )
 
 
