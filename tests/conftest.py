@@ -20,6 +20,7 @@ def shared_data() -> Path:
         pytest.skip(f"real recordings not found at {SHARED_DATA} (set SYNERGY_SHARED_DATA)")
     return SHARED_DATA
 
+
 # The real pyomeca arm-lifting trial, read in place from the shared recordings.
 ARM_LIFTING_C3D = SHARED_DATA / "pyomeca_arm_lifting" / "markers_analogs.c3d"
 needs_arm_lifting = pytest.mark.skipif(

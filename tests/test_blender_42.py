@@ -14,6 +14,7 @@ manager and its sample solved. Skipped when the environment is absent
 from __future__ import annotations
 
 import subprocess
+import sys
 
 import pytest
 import test_blender_character as character
@@ -32,12 +33,24 @@ pytestmark = [
 ]
 
 
+def _version(python: str) -> str:
+    """``bpy.app.version_string`` of the bpy that ``python`` imports."""
+    code = "import bpy, os, sys; print(bpy.app.version_string); sys.stdout.flush(); os._exit(0)"
+    out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.split()[-1]
+
+
 def test_it_is_blender_4_2():
     """The environment holds the manifest's minimum version, not a newer one."""
-    code = "import bpy, os, sys; print(bpy.app.version_string); sys.stdout.flush(); os._exit(0)"
-    out = subprocess.run([str(BPY42), "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split()[-1].startswith("4.2.")
+    assert _version(str(BPY42)).startswith("4.2.")
+    # negative control: the same check refuses the newer bpy of .venv
+    assert not _version(sys.executable).startswith("4.2.")
+
+
+# The keying, colour and retargeting checks below are the 4.5 tests' own
+# functions, their negative controls included (a wrong action's elbow, a zero
+# activation's colours, the recording's angles where the solve's belong).
 
 
 def test_register_unregister_twice(tmp_path):

@@ -14,7 +14,9 @@ from test_blender_rigify import SCRIPT as RIGIFY_SCRIPT
 from test_blender_support import pythons, run_blender
 
 T0, T1 = 0.4, 1.2  # replayed window (s)
-FPS = 50  # the scene; the recording is 100 Hz
+# The scene; the recording is 100 Hz. 25 fps: 21 keyed frames per stage (each
+# baked frame evaluates the whole rig, the test's main cost), the same window.
+FPS = 25
 
 # test_blender_rigify's measuring code (the rig's joint angles from its bones' pose), reused as it is
 _RIGIFY = RIGIFY_SCRIPT.format(joints=JOINTS)
@@ -104,17 +106,20 @@ RESULT["whole"] = all(
 ad.action = bpy.data.actions[f"{rig.name} recording"]
 q = q_rec
 RESULT["recording_error"] = max(errors(measure(rig, "ORG-")).values())
-# applying again replaces the rig's own actions and tracks
-RESULT["again"] = list(bpy.ops.synergy.apply_result())
-RESULT["n_tracks"] = len(rig.animation_data.nla_tracks)
-RESULT["rig_actions"] = sorted(a.name for a in bpy.data.actions if a.name.startswith(rig.name))
-# negative control: the left and right upper arm swapped in the map fails the same check
-animation.assign_action(arm, bpy.data.actions[f"{arm.name} coefficients"])
-swapped = [[(c, {"upper_arm.R": "upper_arm.L", "upper_arm.L": "upper_arm.R"}.get(b, b)) for c, b in level]
-           for level in retarget.rigify_levels(rig)]
-retarget.key_rigify(rig, arm, scene, frames, "swapped", levels=swapped)
-q = solve_q("coefficients")
-RESULT["swapped_error"] = errors(measure(rig, "ORG-"))
+# Applying again and the swapped map exercise the extension's own logic on the
+# calls checked above: they run once, on the newest bpy.
+if @FULL@:
+    # applying again replaces the rig's own actions and tracks
+    RESULT["again"] = list(bpy.ops.synergy.apply_result())
+    RESULT["n_tracks"] = len(rig.animation_data.nla_tracks)
+    RESULT["rig_actions"] = sorted(a.name for a in bpy.data.actions if a.name.startswith(rig.name))
+    # negative control: the left and right upper arm swapped in the map fails the same check
+    animation.assign_action(arm, bpy.data.actions[f"{arm.name} coefficients"])
+    swapped = [[(c, {"upper_arm.R": "upper_arm.L", "upper_arm.L": "upper_arm.R"}.get(b, b)) for c, b in level]
+               for level in retarget.rigify_levels(rig)]
+    retarget.key_rigify(rig, arm, scene, frames, "swapped", levels=swapped)
+    q = solve_q("coefficients")
+    RESULT["swapped_error"] = errors(measure(rig, "ORG-"))
 # refusals, one sentence each: the rig picked as Armature, a Rigify rig that is none
 for armature, rigify in ((rig, None), (arm, arm)):
     s.armature, s.rigify_rig = armature, rigify
@@ -130,6 +135,8 @@ for armature, rigify in ((rig, None), (arm, arm)):
 def test_apply_onto_a_rigify_rig(tmp_path, python):
     script = SCRIPT.replace("@MEASURE@", MEASURE).replace("@FPS@", str(FPS))
     script = script.replace("@T0@", repr(T0)).replace("@T1@", repr(T1))
+    full = python == pythons()[0].values[0]  # bpy 5.0
+    script = script.replace("@FULL@", repr(full))
     r = run_blender(script, tmp_path, python, timeout=600)
     assert r["build"] == ["FINISHED"] and r["generate"] == ["FINISHED"] and r["apply"] == ["FINISHED"]
     rig, arm = r["rig"], r["arm"]
@@ -149,12 +156,14 @@ def test_apply_onto_a_rigify_rig(tmp_path, python):
         ["Synergy: After parameters", True, [f"{rig} parameters"]],
         ["Synergy: After C(t)", False, [f"{rig} coefficients"]],
     ]
-    assert r["again"] == ["FINISHED"] and r["n_tracks"] == 4
-    assert r["rig_actions"] == sorted(
-        f"{rig} {st}" for st in ("recording", "raw", "parameters", "coefficients")
-    )
-    # negative control: the wrong map fails the 1 degree check on both shoulders
-    assert r["swapped_error"]["shoulder_flexion_r"] > 1.0 and r["swapped_error"]["shoulder_adduction_l"] > 1.0
+    if full:
+        assert r["again"] == ["FINISHED"] and r["n_tracks"] == 4
+        assert r["rig_actions"] == sorted(
+            f"{rig} {st}" for st in ("recording", "raw", "parameters", "coefficients")
+        )
+        # negative control: the wrong map fails the 1 degree check on both shoulders
+        swapped = r["swapped_error"]
+        assert swapped["shoulder_flexion_r"] > 1.0 and swapped["shoulder_adduction_l"] > 1.0
     picked_as_armature, not_rigify = r["refused"]
     assert f"'{rig}' is a Rigify rig" in picked_as_armature
     assert f"'{arm}' is not a Rigify rig" in not_rigify

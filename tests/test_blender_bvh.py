@@ -121,6 +121,14 @@ def test_blender_export_reads_back_to_the_keyed_angles(keyed_armature):
     assert worst_world < 0.01
     assert worst_local < 0.01
     assert worst_pos < 1e-5
+    # negative control: the same world comparison one frame off (the file's frame f against
+    # Blender's frame f + 1) is degrees away
+    shifted = max(
+        _angle_deg(rot[f, k], _blender_world(obj, f + 2)[name][0])
+        for f in range(N_FRAMES - 1)
+        for k, (name, *_rest) in enumerate(BONES)
+    )
+    assert shifted > 1.0, shifted
 
 
 def test_root_bone_angles_are_the_keyed_euler_angles(keyed_armature):

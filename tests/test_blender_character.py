@@ -52,6 +52,8 @@ RESULT["elbow_frames"] = frames.tolist()
 # a channel holds the angle from the rest pose
 RESULT["elbow_keys"] = (sign * animation.sample(fc, frames) + rig.rest_pose(sk)[names.index("elbow_flexion_r")]).tolist()
 RESULT["elbow_expected"] = q_sim[1, chosen].tolist()
+# negative control: the recording's elbow there (what a key of the wrong action would give)
+RESULT["elbow_recorded"] = q_rec[names.index("elbow_flexion_r"), chosen].tolist()
 fc_leg = curves[f'pose.bones["thigh.R"].rotation_euler[{{character.joint_axes(arm, sk, "femur_r")[0][0]}}]']
 RESULT["leg_from_recording"] = float(np.max(np.abs(animation.sample(fc_leg, frames) * character.joint_axes(arm, sk, "femur_r")[0][1] - q_rec[names.index("hip_flexion_r"), chosen])))
 # Blender's metarig conventions: names, facing -Y, limits
@@ -108,6 +110,8 @@ RESULT["n_outside"] = int(outside.sum())
 RESULT["region_change"] = float(np.abs(cols[13][region] - cols[1][region]).max())
 RESULT["outside_change"] = float(np.abs(cols[13][outside] - cols[1][outside]).max())
 RESULT["colormap_error"] = max(float(np.abs(cols[f] - expect[f]).max()) for f in (1, 13))
+# negative control: the peak frame's colours against a zero activation's
+RESULT["colormap_error_zero"] = float(np.abs(cols[13] - activation.colormap(0.0 * level, "HEAT")).max())
 peak = body.data.vertices[int(np.argmax(mask))]
 RESULT["biceps_groups"] = [body.vertex_groups[g.group].name for g in peak.groups if g.weight > 0.5]
 
@@ -145,6 +149,8 @@ def _check(result):
     # Keys are at fractional frames: t = 0.37 s is frame 1 + 0.37 * 24 = 9.88.
     assert np.allclose(result["elbow_frames"], [1.0, 9.88, 13.0, 25.0])
     assert np.allclose(result["elbow_keys"], result["elbow_expected"], atol=1e-6)
+    # negative control: the same check against the recording's elbow fails
+    assert not np.allclose(result["elbow_keys"], result["elbow_recorded"], atol=1e-6)
     assert result["leg_from_recording"] < 1e-6
     for bone in (
         "spine",
@@ -178,6 +184,8 @@ def _check(result):
     assert result["region_change"] > 0.5
     assert result["outside_change"] < 1e-6
     assert result["colormap_error"] < 1e-4
+    # negative control: the same comparison with a zero activation fails at the peak
+    assert result["colormap_error_zero"] > 0.1
     assert result["biceps_groups"] == ["upper_arm.R"]  # the biceps' region lies on the upper arm
     assert result["red_pixels"]["1"] == 0
     assert result["red_pixels"]["13"] >= 5

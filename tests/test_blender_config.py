@@ -3,6 +3,8 @@ and survives the TOML round trip; the muscle table's edits reach the solver."""
 
 from __future__ import annotations
 
+import textwrap
+
 import pytest
 from conftest import ARM_LIFTING_C3D, SAMPLES, needs_arm_lifting
 from test_blender_support import run_blender
@@ -12,14 +14,45 @@ BVH = SAMPLES / "throwing" / "throwing.bvh"
 THROWING = SAMPLES / "configs" / "throwing.toml"
 
 
+# In the bpy script: what a config holds beside its dataclass fields (an
+# attribute the operator set that TOML would drop), and the fields of two
+# configs that differ, section by section.
+COMPARE = """
+import dataclasses
+from synergy_control.synergy_addon.config import dump_config, loads_config
+
+def stray_fields(config):
+    stray = {}
+    for f in dataclasses.fields(config):
+        section = getattr(config, f.name)
+        if dataclasses.is_dataclass(section):
+            names = {g.name for g in dataclasses.fields(section)}
+            extra = sorted(set(vars(section)) - names)
+            if extra:
+                stray[f.name] = extra
+    return stray
+
+def field_diff(config, back):
+    diff = []
+    for f in dataclasses.fields(config):
+        a, b = getattr(config, f.name), getattr(back, f.name)
+        if dataclasses.is_dataclass(a):
+            for g in dataclasses.fields(a):
+                if getattr(a, g.name) != getattr(b, g.name):
+                    diff.append(f"{f.name}.{g.name}: {getattr(a, g.name)!r} != {getattr(b, g.name)!r}")
+        elif f.compare and a != b:
+            diff.append(f"{f.name}: {a!r} != {b!r}")
+    return diff
+"""
+
+
 @needs_arm_lifting
 @pytest.mark.blender
 def test_config_from_panels_round_trips_field_by_field(tmp_path):
     result = run_blender(
-        f"""
-        import dataclasses
+        COMPARE
+        + textwrap.dedent(f"""
         from synergy_control.operators import solve
-        from synergy_control.synergy_addon.config import dump_config, loads_config
         s = bpy.context.scene.synergy
         s.emg_path, s.motion_path = {str(C3D)!r}, {str(BVH)!r}
         for name, muscle, use in (("Delt_ant", "deltoid_anterior", True), ("Biceps", "biceps", True),
@@ -39,29 +72,16 @@ def test_config_from_panels_round_trips_field_by_field(tmp_path):
         s.stage_raw, s.stage_parameters, s.stage_coefficients = False, True, True
         s.parameter_evaluations, s.coefficient_iterations = 33, 4
         config = solve.config_from_scene(bpy.context.scene)
-        # every attribute the operator set is a field of its section (nothing silently dropped)
-        stray = {{}}
-        for f in dataclasses.fields(config):
-            section = getattr(config, f.name)
-            if dataclasses.is_dataclass(section):
-                names = {{g.name for g in dataclasses.fields(section)}}
-                extra = sorted(set(vars(section)) - names)
-                if extra:
-                    stray[f.name] = extra
-        RESULT["stray"] = stray
-        text = dump_config(config)
-        back = loads_config(text, "/")
-        diff = []
-        for f in dataclasses.fields(config):
-            a, b = getattr(config, f.name), getattr(back, f.name)
-            if dataclasses.is_dataclass(a):
-                for g in dataclasses.fields(a):
-                    if getattr(a, g.name) != getattr(b, g.name):
-                        diff.append(f"{{f.name}}.{{g.name}}: {{getattr(a, g.name)!r}} != {{getattr(b, g.name)!r}}")
-            elif f.compare and a != b:
-                diff.append(f"{{f.name}}: {{a!r}} != {{b!r}}")
-        RESULT["diff"] = diff
+        RESULT["stray"] = stray_fields(config)
+        back = loads_config(dump_config(config), "/")
+        RESULT["diff"] = field_diff(config, back)
         RESULT["equal"] = back == config
+        # negative controls: a field lost in the round trip, an attribute set beside the fields
+        back.solve.seed += 1
+        RESULT["diff_broken"] = field_diff(config, back)
+        config.solve.evaluations = 33
+        RESULT["stray_broken"] = stray_fields(config)
+        del config.solve.evaluations
         RESULT["values"] = {{
             "emg.file": str(config.emg.file), "emg.muscles": config.emg.muscles,
             "motion.file": str(config.motion.file), "motion.dofs": config.motion.dofs,
@@ -73,11 +93,14 @@ def test_config_from_panels_round_trips_field_by_field(tmp_path):
                       config.solve.coefficient_iterations],
         }}
         RESULT["has_filter_prop"] = "activation_filter" in s.bl_rna.properties
-        """,
+        """),
         tmp_path,
     )
     assert result["stray"] == {}
     assert result["diff"] == [] and result["equal"]
+    # negative control: the same checks see a changed field and a stray attribute
+    assert result["diff_broken"] == ["solve.seed: 7 != 8"]
+    assert result["stray_broken"] == {"solve": ["evaluations"]}
     v = result["values"]
     assert v["emg.file"] == str(C3D) and v["motion.file"] == str(BVH)
     # "Pec" has no muscle and "Supra" is not ticked: neither is used

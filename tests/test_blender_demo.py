@@ -1,8 +1,9 @@
 """samples/run_demo.py (the extension's operators/demo.py) with the bpy module
-(quick budgets): one solve gives the scene and the report, the saved .blend
-plays and renders on its own, the previews show the whole body, feet in
-frame, from the front and the side, and the ball-release preview shows the
-activation colours on the right arm."""
+(quick budgets, the sample's first 4 throws), run once for the file: one
+solve gives the scene and the report, the saved .blend plays and renders on
+its own, the previews show the whole body, feet in frame, from the front and
+the side, and the ball-release preview shows the activation colours on the
+right arm."""
 
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ import numpy as np
 import pytest
 from conftest import REPO, SAMPLES
 from test_blender_support import run_blender
+
+THROWING = SAMPLES / "configs" / "throwing.toml"
 
 
 def _warm(pixels: np.ndarray) -> np.ndarray:
@@ -41,65 +44,78 @@ def _around(img: np.ndarray, points, half: int = 2) -> np.ndarray:
     return np.vstack(out)
 
 
-@pytest.mark.blender
-@pytest.mark.slow
-def test_demo_writes_blend_report_and_preview(tmp_path):
-    if not (SAMPLES / "configs" / "throwing.toml").exists():
-        pytest.skip("samples/configs/throwing.toml is not there yet")
-    from matplotlib.image import imread
+FIGURES = (
+    "fig05_synergies.png",
+    "fig06_coefficients.png",
+    "fig07_raw.png",
+    "fig08_parameters.png",
+    "fig09_coefficients_motion.png",
+    "fig10_coefficients_before_after.png",
+    "fig11_cross_correlation.png",
+)
 
-    out = tmp_path / "demo"
-    env = dict(
-        os.environ, BLENDER_USER_EXTENSIONS=str(tmp_path / "ext"), BLENDER_USER_CONFIG=str(tmp_path / "cfg")
-    )
-    proc = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "samples" / "run_demo.py"),
-            "--out",
-            str(out),
-            "--quick",
-            "--resolution",
-            "240",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=env,
-        cwd=tmp_path,
-    )
+
+def _short_config(folder):
+    """The throwing sample cut to its first 4 throws (the replayed one first), one validated.
+
+    The demo's claims (one solve, the report, the previews, the saved file)
+    do not depend on how many throws are fitted; fewer throws make the solve
+    quicker. ``--quick`` still cuts the budgets on top.
+    """
+    sys.path.insert(0, str(REPO))
+    from synergy_addon.config import dump_config, load_config
+
+    config = load_config(THROWING)
+    config.trials.windows = config.trials.windows[:4]
+    config.trials.names = config.trials.names[:4]
+    config.trials.validate = [1]
+    path = folder / "short.toml"
+    path.write_text(dump_config(config))
+    return path
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """One run of samples/run_demo.py --quick: (its folder, its stdout, demo.json, results.json)."""
+    if not THROWING.exists():
+        pytest.skip("samples/configs/throwing.toml is not there yet")
+    tmp = tmp_path_factory.mktemp("demo")
+    out = tmp / "demo"
+    env = dict(os.environ, BLENDER_USER_EXTENSIONS=str(tmp / "ext"), BLENDER_USER_CONFIG=str(tmp / "cfg"))
+    command = [sys.executable, str(REPO / "samples" / "run_demo.py"), "--out", str(out), "--quick"]
+    command += ["--config", str(_short_config(tmp)), "--resolution", "240"]
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env, cwd=tmp)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     manifest = json.loads((out / "demo.json").read_text())
-    assert (out / "throwing.blend").is_file() and (out / "scene.toml").is_file()
-
-    # The report of the same solve: results.json with the r^2 the scene holds, and the figures.
     results = json.loads((out / "results" / "results.json").read_text())
+    return out, proc.stdout, manifest, results
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_demo_writes_blend_report_and_table(demo):
+    out, stdout, manifest, results = demo
+    assert (out / "throwing.blend").is_file() and (out / "scene.toml").is_file()
+    # The report of the same solve: results.json with the r^2 the scene holds, and the figures.
     assert results["r2"] == manifest["r2"]
     # one solve, not two: the report's wall-clock timings are the scene's own
     assert results["timings_s"] == manifest["timings_s"]["solver"]
     assert (out / "results" / "model.xml").is_file()
-    for name in (
-        "fig05_synergies.png",
-        "fig06_coefficients.png",
-        "fig07_raw.png",
-        "fig08_parameters.png",
-        "fig09_coefficients_motion.png",
-        "fig10_coefficients_before_after.png",
-        "fig11_cross_correlation.png",
-    ):
+    for name in FIGURES:
         assert name in results["figures"], name
         assert (out / "results" / name).stat().st_size > 5000, name
     # The printed table: every stage and DoF, with the paper's Table 2 values beside.
-    table = proc.stdout[proc.stdout.index("r^2 of the replayed throw") :]
+    table = stdout[stdout.index("r^2 of the replayed throw") :]
     row = next(line for line in table.splitlines() if line.split()[:2] == ["coefficients", "elbow_flexion_r"])
     # ours (N = 2) beside the paper's Table 2 (N = 2)
     values = [float(v) for v in row.split()[2:4]]
     assert values[0] == pytest.approx(results["r2"]["coefficients"]["elbow_flexion_r"], abs=1e-4)
     assert values[1] == 0.9489
-    assert str(out / "throwing.blend") in proc.stdout
+    assert str(out / "throwing.blend") in stdout
 
-    # Ball release: the replayed throw's event from the sample, on its scene frame
-    # (the window's start on frame 1, 50 fps).
+
+def _release_s(results) -> float:
+    """The replayed throw's ball release, from the sample's events."""
     with open(SAMPLES / "throwing" / "events.csv", newline="") as fh:
         events = list(csv.DictReader(fh))
     t0, t1 = results["trials"]["replay_window_s"]
@@ -107,11 +123,20 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
         float(e["time_s"]) for e in events if e["label"] == "Ball Release" and t0 <= float(e["time_s"]) <= t1
     ]
     assert len(release) == 1
+    return release[0]
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_demo_previews_the_release_and_the_whole_body(demo):
+    out, _, manifest, results = demo
+    # Ball release on its scene frame (the window's start on frame 1, 50 fps).
+    release, t0 = _release_s(results), results["trials"]["replay_window_s"][0]
     shots = {p["name"]: p for p in manifest["previews"]}
     assert {"start", "cocking", "ball release", "follow-through"} <= set(shots)
     shot = shots["ball release"]
-    assert shot["time_s"] == pytest.approx(release[0], abs=1e-6)
-    assert shot["frame"] == round(1 + (release[0] - t0) * manifest["fps"])
+    assert shot["time_s"] == pytest.approx(release, abs=1e-6)
+    assert shot["frame"] == round(1 + (release - t0) * manifest["fps"])
     for p in manifest["previews"]:
         assert os.path.getsize(p["file"]) > 2000, p["file"]
     assert (out / "preview_strip.png").is_file()
@@ -119,17 +144,30 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
 
     with Image.open(out / "preview.gif") as gif:  # every other frame of the replayed window
         assert gif.n_frames == len(range(manifest["frames"][0], manifest["frames"][1] + 1, 2))
-
     # Full body, feet in frame, from the front and the side
     for p in manifest["previews"]:
         for view in ("front", "side"):
             feet = np.array(p[f"feet_pixels_{view}"])
             assert (feet[:, 0] > 0).all() and (feet[:, 0] < 320).all(), (p["name"], view)
             assert (feet[:, 1] > 0).all() and (feet[:, 1] < 240).all(), (p["name"], view)
-    # The colour follows the activation (front view). On the preview nearest the peak of the
-    # summed activation the right (throwing) arm is coloured by its muscles (purple to yellow),
-    # much of it warm; on the one nearest its lowest point less of it is warm; the left arm
-    # (no muscles) stays grey on both.
+
+
+def _arm_pixels(p: dict, side: str) -> np.ndarray:
+    """The front preview's pixels around the right arm ("arm") or the left one ("left_arm")."""
+    from matplotlib.image import imread
+
+    img = imread(p["file_front"])[..., :3]
+    assert img.shape[:2] == (240, 320)
+    return _around(img, p[f"{side}_pixels_front"])
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_demo_colours_follow_the_activation(demo):
+    # On the preview nearest the peak of the summed activation the right (throwing) arm is
+    # coloured by its muscles (purple to yellow), much of it warm; on the one nearest its lowest
+    # point less of it is warm; the left arm (no muscles) stays grey on both.
+    out, _, manifest, results = demo
     with open(out / "results" / f"activations_{list(results['r2'])[-1]}.csv", newline="") as fh:
         table = np.array([[float(x) for x in row] for row in list(csv.reader(fh))[1:]])
     total = table[:, 1:].sum(axis=1)
@@ -137,63 +175,79 @@ def test_demo_writes_blend_report_and_preview(tmp_path):
     def nearest(t_s: float) -> dict:
         return min(manifest["previews"], key=lambda p: abs(p["time_s"] - t_s))
 
-    def pixels(p: dict, side: str) -> np.ndarray:
-        img = imread(p["file_front"])[..., :3]
-        assert img.shape[:2] == (240, 320)
-        return _around(img, p[f"{side}_pixels_front"])
-
     high, low = nearest(table[np.argmax(total), 0]), nearest(table[np.argmin(total), 0])
-    right = pixels(high, "arm")
+    right = _arm_pixels(high, "arm")
     assert _coloured(right).mean() > 0.5, (
         f"{_coloured(right).mean():.2f} of the right-arm pixels are coloured"
     )
-    assert _warm(right).mean() > 0.1, (
-        f"{_warm(right).mean():.2f} of the right-arm pixels are warm at {high['name']}"
-    )
-    quiet = _warm(pixels(low, "arm")).mean()
+    assert _warm(right).mean() > 0.1, f"{_warm(right).mean():.2f} of the right-arm pixels are warm"
+    quiet = _warm(_arm_pixels(low, "arm")).mean()
     assert quiet < _warm(right).mean(), (low["name"], quiet, high["name"], _warm(right).mean())
+    shot = next(p for p in manifest["previews"] if p["name"] == "ball release")
     for p in (high, low, shot):
-        left = _coloured(pixels(p, "left_arm")).mean()
+        # negative control: the same "coloured" measure on the arm with no muscles stays near zero
+        left = _coloured(_arm_pixels(p, "left_arm")).mean()
         assert left < 0.05, f"{left:.2f} of the left-arm pixels are coloured at {p['name']}"
 
-    # The saved file, opened WITHOUT the extension, still animates the colours.
-    result = run_blender(
-        f"""
-        import numpy as np
-        addon.unregister()
-        bpy.ops.wm.open_mainfile(filepath={str(out / "throwing.blend")!r})
-        scene = bpy.context.scene
-        body = bpy.data.objects["SynergyBody"]
-        arm = bpy.data.objects["SynergySkeleton"]
-        cols, elbow = [], []
-        for f in (scene.frame_start, (scene.frame_start + scene.frame_end) // 2):
-            scene.frame_set(f)
-            ev = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).to_mesh()
-            c = np.empty(4 * len(ev.vertices), dtype=np.float32)
-            ev.color_attributes["synergy_activation"].data.foreach_get("color", c)
-            cols.append(c)
-            elbow.append(list(arm.pose.bones["forearm.R"].rotation_euler))
-        RESULT["colour_change"] = float(np.abs(cols[1] - cols[0]).max())
-        RESULT["elbow_change"] = float(np.abs(np.array(elbow[1]) - np.array(elbow[0])).max())
-        RESULT["registered"] = hasattr(bpy.types, "SYNERGY_OT_solve")
-        RESULT["camera"] = scene.camera.name if scene.camera else ""
-        ball, hand = [], []
-        for f in ({shot["frame"]}, {shot["frame"] + 4}):
-            scene.frame_set(f)
-            ball.append(list(bpy.data.objects["SynergyBall"].matrix_world.translation))
-            pb = arm.pose.bones["hand.R"]
-            hand.append(list(arm.matrix_world @ pb.head.lerp(pb.tail, 0.8)))
-        RESULT["ball"], RESULT["hand"] = ball, hand
-        RESULT["markers"] = [m.name for m in scene.timeline_markers]
-        """,
-        tmp_path,
+
+def test_colour_measures_refuse_the_grey_body():
+    # negative control of the measures themselves: the grey body is neither coloured nor warm,
+    # a purple muscle at rest is coloured but not warm, orange is both
+    grey = np.full((4, 3), 0.6)
+    purple = np.tile([0.3, 0.0, 0.5], (4, 1))
+    orange = np.tile([1.0, 0.55, 0.1], (4, 1))
+    assert not _coloured(grey).any() and not _warm(grey).any()
+    assert _coloured(purple).all() and not _warm(purple).any()
+    assert _coloured(orange).all() and _warm(orange).all()
+
+
+# The saved file, opened WITHOUT the extension: colours, pose, ball and markers.
+SAVED = """
+import numpy as np
+addon.unregister()
+bpy.ops.wm.open_mainfile(filepath=@BLEND@)
+scene = bpy.context.scene
+body = bpy.data.objects["SynergyBody"]
+arm = bpy.data.objects["SynergySkeleton"]
+cols, elbow = [], []
+for f in (scene.frame_start, (scene.frame_start + scene.frame_end) // 2):
+    scene.frame_set(f)
+    ev = body.evaluated_get(bpy.context.evaluated_depsgraph_get()).to_mesh()
+    c = np.empty(4 * len(ev.vertices), dtype=np.float32)
+    ev.color_attributes["synergy_activation"].data.foreach_get("color", c)
+    cols.append(c)
+    elbow.append(list(arm.pose.bones["forearm.R"].rotation_euler))
+RESULT["colour_change"] = float(np.abs(cols[1] - cols[0]).max())
+RESULT["elbow_change"] = float(np.abs(np.array(elbow[1]) - np.array(elbow[0])).max())
+RESULT["registered"] = hasattr(bpy.types, "SYNERGY_OT_solve")
+RESULT["camera"] = scene.camera.name if scene.camera else ""
+ball, hand = [], []
+for f in (@RELEASE@, @RELEASE@ + 4):
+    scene.frame_set(f)
+    ball.append(list(bpy.data.objects["SynergyBall"].matrix_world.translation))
+    pb = arm.pose.bones["hand.R"]
+    hand.append(list(arm.matrix_world @ pb.head.lerp(pb.tail, 0.8)))
+RESULT["ball"], RESULT["hand"] = ball, hand
+RESULT["markers"] = [m.name for m in scene.timeline_markers]
+"""
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_saved_blend_plays_without_the_extension(demo, tmp_path):
+    out, _, manifest, _ = demo
+    shot = next(p for p in manifest["previews"] if p["name"] == "ball release")
+    script = SAVED.replace("@BLEND@", repr(str(out / "throwing.blend"))).replace(
+        "@RELEASE@", str(shot["frame"])
     )
+    result = run_blender(script, tmp_path)
     assert not result["registered"]
     assert result["colour_change"] > 0.01 and result["elbow_change"] > 0.01
     assert result["camera"] == "DemoCamera.side"
     ball, hand = np.array(result["ball"]), np.array(result["hand"])
     assert np.linalg.norm(ball[0] - hand[0]) < 1e-3  # in the hand at release
-    assert np.linalg.norm(ball[1] - hand[1]) > 0.05  # flying after it
+    # negative control: the same distance 4 frames later, the ball flying, is well over the tolerance
+    assert np.linalg.norm(ball[1] - hand[1]) > 0.05
     assert "Ball Release" in result["markers"]
 
 

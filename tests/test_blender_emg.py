@@ -80,13 +80,16 @@ def test_import_real_c3d_extract_save_reload(tmp_path):
         "import json, warnings, sys; warnings.simplefilter('ignore')\n"
         "from synergy_addon.io import read_emg\n"
         "from synergy_addon.synergies import emg, nmf\n"
-        f"r = read_emg({str(C3D)!r}, {MUSCLES!r})\n"
-        "e = emg.process_emg(r)\n"
-        "s = nmf.extract_synergies(e.data, 2, restarts=10, seed=0)\n"
-        "print(json.dumps(s.W.tolist()))\n"
+        "def W(muscles):\n"
+        f"    e = emg.process_emg(read_emg({str(C3D)!r}, muscles))\n"
+        "    return nmf.extract_synergies(e.data, 2, restarts=10, seed=0).W.tolist()\n"
+        f"print(json.dumps([W({MUSCLES!r}), W({MUSCLES[1:] + MUSCLES[:1]!r})]))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
-    assert np.allclose(np.array(json.loads(out.stdout)), W, atol=1e-10)
+    same, shifted = (np.array(w) for w in json.loads(out.stdout))
+    assert np.allclose(same, W, atol=1e-10)
+    # negative control: the channels mapped one place off give another W, which the same check refuses
+    assert not np.allclose(shifted, W, atol=1e-10)
 
 
 @needs_arm_lifting

@@ -32,20 +32,9 @@ def lifting_bvh(path) -> None:
     write_bvh(path, bvh_from_model(skeleton, q, rate_hz=100.0, t_pose=True))
 
 
-@needs_arm_lifting
-@pytest.mark.blender
-@pytest.mark.slow
-def test_new_user_session_end_to_end(tmp_path):
-    if not C3D.exists():
-        pytest.skip("samples/pyomeca_arm_lifting is missing")
-    bvh = tmp_path / "lift.bvh"
-    lifting_bvh(bvh)
-    out = tmp_path / "export"
-    blend = tmp_path / "session.blend"
-    bad = tmp_path / "notes.xyz"
-    bad.write_text("not EMG\n")
-    result = run_blender(
-        f"""
+def _recording_and_synergies(bvh) -> str:
+    """Import EMG and motion (guessed mappings), one window, extract 2 synergies."""
+    return f"""
         import numpy as np
         from pathlib import Path
         from synergy_control.operators import store, animation, curves, activation
@@ -62,7 +51,6 @@ def test_new_user_session_end_to_end(tmp_path):
             ops.setdefault(name, out)  # the first call of each: the user's session
             return out
 
-        # -- Recording: EMG and motion, guessed mappings
         run("import_emg", filepath={str(C3D)!r})
         RESULT["guessed"] = {{c.name: c.muscle for c in s.channels if c.muscle in HOLZBAUR_2005}}
         for c in s.channels:
@@ -74,7 +62,6 @@ def test_new_user_session_end_to_end(tmp_path):
         s.windows.clear()
         w = s.windows.add()
         w.name, w.start_s, w.stop_s = "lift", {WINDOW[0]}, {WINDOW[1]}
-        # -- Synergies
         s.n_synergies, s.restarts = 2, 2
         run("extract")
         syn = store.meta(scene, "synergies")
@@ -88,7 +75,12 @@ def test_new_user_session_end_to_end(tmp_path):
                           "W_biceps": list(empty["W:biceps"])}}
         RESULT["W_stored"] = store.array(scene, "synergies", "W").tolist()
         RESULT["syn_muscles"] = syn["muscles"]
-        # -- Character and Solve (small budget)
+        """
+
+
+def _solve_and_results(out) -> str:
+    """Build the character, solve on a small budget, apply, toggle the display, export, apply again."""
+    return f"""
         s.height_m, s.mass_kg = 1.70, 65.0
         run("build_character")
         builtin = s.armature
@@ -98,7 +90,6 @@ def test_new_user_session_end_to_end(tmp_path):
         meta = store.meta(scene, "results")
         RESULT["r2_rows"] = len(s.r2)
         RESULT["stages"] = meta["stages"] if meta else None
-        # -- Results
         run("apply_result")
         stage = meta["stages"][-1]
         RESULT["builtin_action"] = builtin.animation_data.action.name
@@ -125,8 +116,12 @@ def test_new_user_session_end_to_end(tmp_path):
         s.armature = imported
         run("apply_result")
         RESULT["imported_action"] = [original, imported.animation_data.action.name]
+        """
 
-        # -- mistakes: one sentence each, the scene unchanged
+
+def _mistakes(tmp_path, bad, blend) -> str:
+    """The user's mistakes: one sentence each, the scene unchanged; then save."""
+    return f"""
         def snapshot():
             return (sorted(scene.get("synergy_store", {{}}).keys()), repr(store.meta(scene, "synergies")),
                     store.array(scene, "synergies", "W").tolist(), repr(store.meta(scene, "results")),
@@ -152,8 +147,16 @@ def test_new_user_session_end_to_end(tmp_path):
         biceps.max_isometric_force = force
         RESULT["errors"] = errors
         RESULT["unchanged"] = snapshot() == before
+        # negative control: the same snapshot sees one channel unticked
+        s.channels[0].use = not s.channels[0].use
+        RESULT["snapshot_sees_a_channel"] = snapshot() != before
+        s.channels[0].use = not s.channels[0].use
         bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})
-        # -- reload
+        """
+
+
+def _reload(blend) -> str:
+    return f"""
         bpy.ops.wm.open_mainfile(filepath={str(blend)!r})
         scene = bpy.context.scene
         s = scene.synergy
@@ -166,23 +169,33 @@ def test_new_user_session_end_to_end(tmp_path):
             "actions": sorted(a.name for a in bpy.data.actions),
         }}
         RESULT["ops"] = ops
-        """,
-        tmp_path,
-        timeout=400,
-    )
-    ops = result["ops"]
-    for name in (
-        "import_emg",
-        "import_motion",
-        "extract",
-        "build_character",
-        "solve",
-        "apply_result",
-        "show_activation",
-        "export_results",
-        "export_config",
-    ):
-        assert ops[name] == ["FINISHED"], (name, ops[name])
+        """
+
+
+OPERATORS = (
+    "import_emg",
+    "import_motion",
+    "extract",
+    "build_character",
+    "solve",
+    "apply_result",
+    "show_activation",
+    "export_results",
+    "export_config",
+)
+EXPORTED = {
+    "model.xml",
+    "results.json",
+    "scene.toml",
+    "activations_coefficients.csv",
+    "activations_coefficients.sto",
+}
+
+
+def _check_session(result) -> None:
+    """Every operator of the session finished; the mappings, synergies, solve and keys are right."""
+    for name in OPERATORS:
+        assert result["ops"][name] == ["FINISHED"], (name, result["ops"][name])
     g = result["guessed"]
     assert g["Delt_ant"] == "deltoid_anterior" and g["Delt_post"] == "deltoid_posterior"
     assert g["Biceps"] == "biceps" and g["Triceps"] == "triceps_long"
@@ -201,16 +214,13 @@ def test_new_user_session_end_to_end(tmp_path):
     assert result["r2_rows"] >= 2
     assert result["act_keyed"] == pytest.approx(result["act_sim"], abs=1e-4)
     assert result["hidden"] == [False, "DATA"] and result["shown"] == [True, "OBJECT"]
-    assert {
-        "model.xml",
-        "results.json",
-        "scene.toml",
-        "activations_coefficients.csv",
-        "activations_coefficients.sto",
-    } <= set(result["exported"])
+    assert EXPORTED <= set(result["exported"])
     original, keyed = result["imported_action"]
     assert keyed != original and keyed.endswith("coefficients")
-    e = result["errors"]
+
+
+def _check_mistakes(e: dict) -> None:
+    """Each mistake is one sentence naming what is wrong."""
     for key, text in e.items():
         assert isinstance(text, str), f"{key} did not fail: {text}"
         line = text.strip().splitlines()
@@ -224,9 +234,28 @@ def test_new_user_session_end_to_end(tmp_path):
     assert "9 synergies for 4 muscles" in e["solve_n"] and "Synergies panel" in e["solve_n"]
     assert "stage" in e["no_stage"]
     assert "biceps" in e["zero_force"] and "positive" in e["zero_force"]
-    assert result["unchanged"]
+
+
+@needs_arm_lifting
+@pytest.mark.blender
+@pytest.mark.slow
+def test_new_user_session_end_to_end(tmp_path):
+    if not C3D.exists():
+        pytest.skip("samples/pyomeca_arm_lifting is missing")
+    bvh = tmp_path / "lift.bvh"
+    lifting_bvh(bvh)
+    blend = tmp_path / "session.blend"
+    bad = tmp_path / "notes.xyz"
+    bad.write_text("not EMG\n")
+    script = _recording_and_synergies(bvh) + _solve_and_results(tmp_path / "export")
+    script += _mistakes(tmp_path, bad, blend) + _reload(blend)
+    result = run_blender(script, tmp_path, timeout=400)
+    _check_session(result)
+    _check_mistakes(result["errors"])
+    assert result["unchanged"] and result["snapshot_sees_a_channel"]
     r = result["reloaded"]
     assert r["recording"] == ["Delt_ant", "Infra"] and r["W"] == result["W_stored"]
     assert r["results"][-1] == "coefficients" and r["r2_rows"] == result["r2_rows"] and r["channels"] > 4
     assert r["armature"] == "lift" and r["curves"] == "Synergies coefficients"
+    original, keyed = result["imported_action"]
     assert f"{original}" in r["actions"] and keyed in r["actions"]

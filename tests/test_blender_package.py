@@ -12,6 +12,7 @@ Wheels are downloaded once into wheels/ (gitignored) and reused."""
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import re
@@ -28,26 +29,30 @@ from conftest import ARM_LIFTING_C3D, REPO, needs_arm_lifting
 C3D = ARM_LIFTING_C3D
 
 
+def _shared_dir(tmp_path_factory) -> Path:
+    """A folder every worker of this test run sees (under xdist: the parent of the workers' own)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
 @pytest.fixture(scope="module")
 def linux_zip(tmp_path_factory):
-    out = tmp_path_factory.mktemp("dist")
-    proc = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "tools" / "build_extension.py"),
-            "--platforms",
-            "linux-x64",
-            "--out",
-            str(out),
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=400,
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    zips = sorted(out.glob("synergy_control-*-linux_x64.zip"))
-    assert len(zips) == 1, proc.stdout
+    """The linux-x64 zip, built once per test run: this file and test_blender_42 share it (a lock
+    keeps a second worker waiting for the first one's build)."""
+    shared = _shared_dir(tmp_path_factory)
+    out = shared / "linux_zip"
+    with open(shared / "linux_zip.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        zips = sorted(out.glob("synergy_control-*-linux_x64.zip"))
+        if not zips:
+            out.mkdir(exist_ok=True)
+            command = [sys.executable, str(REPO / "tools" / "build_extension.py"), "--platforms", "linux-x64"]
+            proc = subprocess.run(
+                [*command, "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=400
+            )
+            assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+            zips = sorted(out.glob("synergy_control-*-linux_x64.zip"))
+    assert len(zips) == 1, zips
     return zips[0]
 
 

@@ -52,20 +52,9 @@ CASES = [pytest.param(p.values[0], CMU_NAMES, False, id=f"cmu-{p.id}", marks=p.m
 ]
 
 
-@pytest.mark.blender
-@pytest.mark.parametrize(("python", "names", "fbx"), CASES)
-def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
-    skeleton = build_skeleton(1.8, 75.0)
-    t, q = recorded_motion(skeleton)
-    src = tmp_path / "tpose.bvh"
-    write_bvh(src, bvh_from_model(skeleton, q, rate_hz=RATE, t_pose=True, names=names))
-    forearm = names["radius_r"]
-    recorded = bvh_to_trajectory(read_bvh(src), skeleton=skeleton)
-    t_sim = np.arange(T0, T1 + 1e-9, 0.001)
-    q_sim = solver_angles(t_sim)
-    out = tmp_path / "keyed.bvh"
-    result = run_blender(
-        f"""
+def _import_script(src, fbx_path, fbx: bool) -> str:
+    """Import Motion of the BVH (or, the Mixamo way, of the same armature through an FBX)."""
+    return f"""
         import numpy as np
         from synergy_control.operators import solve, animation, store
         scene = bpy.context.scene
@@ -73,23 +62,28 @@ def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
         s = scene.synergy
         RESULT["import"] = list(bpy.ops.synergy.import_motion(filepath={str(src)!r}))
         if {fbx!r}:
-            # the Mixamo way: the same armature as an FBX, through Blender's FBX importer
             bpy.ops.object.select_all(action="DESELECT")
             s.armature.select_set(True)
             bpy.context.view_layer.objects.active = s.armature
-            bpy.ops.export_scene.fbx(filepath={str(tmp_path / "mixamo.fbx")!r}, use_selection=True,
+            bpy.ops.export_scene.fbx(filepath={str(fbx_path)!r}, use_selection=True,
                                      bake_anim=True, add_leaf_bones=False)
             for o in list(bpy.data.objects):
                 bpy.data.objects.remove(o)
             for a in list(bpy.data.actions):
                 bpy.data.actions.remove(a)
-            RESULT["import"] = list(bpy.ops.synergy.import_motion(filepath={str(tmp_path / "mixamo.fbx")!r}))
+            RESULT["import"] = list(bpy.ops.synergy.import_motion(filepath={str(fbx_path)!r}))
         arm = s.armature
         original = arm.animation_data.action
         def keys(action):
             return {{f"{{fc.data_path}}[{{fc.array_index}}]": [list(k.co) for k in fc.keyframe_points]
                     for fc in animation.fcurves(action, arm)}}
         before = keys(original)
+        """
+
+
+def _store_script() -> str:
+    """A stored result: the solver's angles of DOFS over [T0, T1], the recording's rate."""
+    return f"""
         t_sim = np.arange({T0}, {T1} + 1e-9, 0.001)
         q_sim = np.vstack([0.9 + 0.4 * np.sin(4 * t_sim), 1.3 - 0.6 * t_sim, 0.25 * np.cos(5 * t_sim)])
         t_rec = np.arange(40) / {RATE}
@@ -101,6 +95,12 @@ def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
                         "values": np.zeros((1, t_rec.size))}},
             "target_time_s": t_sim, "target": q_sim, "replay_window_s": [{T0}, {T1}],
         }})
+        """
+
+
+def _apply_export_script(out, forearm: str) -> str:
+    """Apply, export the keyed pose as BVH, apply again, then apply with the forearm unmapped."""
+    return f"""
         RESULT["apply"] = list(bpy.ops.synergy.apply_result())
         RESULT["action"] = arm.animation_data.action.name
         RESULT["original"] = original.name
@@ -124,14 +124,25 @@ def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
         except RuntimeError as exc:
             RESULT["unmapped"] = str(exc)
         RESULT["action_after_error"] = arm.animation_data.action.name == action_before
-        """,
-        tmp_path,
-        python,
-    )
-    assert result["import"] == ["FINISHED"] and result["apply"] == ["FINISHED"]
-    assert result["action"] != result["original"] and result["unchanged"] and result["unchanged_again"]
-    assert result["frame_end"] == 1 + round((T1 - T0) * 100)
-    keyed = bvh_to_trajectory(read_bvh(out), skeleton=skeleton)
+        """
+
+
+# everything else plays the recording (the other angles of the arm's joints included)
+OTHERS = (
+    "shoulder_adduction_r",
+    "shoulder_rotation_r",
+    "pro_sup_r",
+    "wrist_deviation_r",
+    "hip_flexion_l",
+    "lumbar_bending",
+    "elbow_flexion_l",
+)
+
+
+def _check_keyed(keyed, recorded, t, fbx: bool) -> None:
+    """The exported pose: the solver's angles on DOFS (not the recording's), the recording elsewhere."""
+    t_sim = np.arange(T0, T1 + 1e-9, 0.001)
+    q_sim = solver_angles(t_sim)
     # exported frame j is scene frame 1 + j, i.e. time T0 + j / 100; recording samples are every 2nd
     j = np.arange(0, keyed.values.shape[1], 2)
     times = T0 + j / 100.0
@@ -142,25 +153,29 @@ def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
         assert np.max(np.abs(np.rad2deg(got - want))) < 0.1, dof
         # the negative control: the recording's own angle there is degrees away from the solve's
         assert np.max(np.abs(np.rad2deg(got - np.interp(times, t, recorded.coordinate(dof))))) > 1.0, dof
-    # everything else plays the recording (the other angles of the arm's joints included). Through an
-    # FBX the armature's rest pose is the FBX importer's (its bone rolls), so the recording measured on
-    # it is another one; there the muscle-driven DoF above are the check.
-    others = (
-        ()
-        if fbx
-        else (
-            "shoulder_adduction_r",
-            "shoulder_rotation_r",
-            "pro_sup_r",
-            "wrist_deviation_r",
-            "hip_flexion_l",
-            "lumbar_bending",
-            "elbow_flexion_l",
-        )
-    )
-    for dof in others:
+    # Through an FBX the armature's rest pose is the FBX importer's (its bone rolls), so the
+    # recording measured on it is another one; there the muscle-driven DoF above are the check.
+    for dof in () if fbx else OTHERS:
         want = np.interp(times, t, recorded.coordinate(dof))
         got = keyed.coordinate(dof)[j]
         assert np.max(np.abs(np.rad2deg(got - want))) < 0.1, dof
+
+
+@pytest.mark.blender
+@pytest.mark.parametrize(("python", "names", "fbx"), CASES)
+def test_apply_on_imported_bvh_armature(tmp_path, python, names, fbx):
+    skeleton = build_skeleton(1.8, 75.0)
+    t, q = recorded_motion(skeleton)
+    src = tmp_path / "tpose.bvh"
+    write_bvh(src, bvh_from_model(skeleton, q, rate_hz=RATE, t_pose=True, names=names))
+    forearm = names["radius_r"]
+    recorded = bvh_to_trajectory(read_bvh(src), skeleton=skeleton)
+    out = tmp_path / "keyed.bvh"
+    script = _import_script(src, tmp_path / "mixamo.fbx", fbx) + _store_script()
+    result = run_blender(script + _apply_export_script(out, forearm), tmp_path, python)
+    assert result["import"] == ["FINISHED"] and result["apply"] == ["FINISHED"]
+    assert result["action"] != result["original"] and result["unchanged"] and result["unchanged_again"]
+    assert result["frame_end"] == 1 + round((T1 - T0) * 100)
+    _check_keyed(bvh_to_trajectory(read_bvh(out), skeleton=skeleton), recorded, t, fbx)
     assert forearm not in result["unmapped"] and "radius_r" in result["unmapped"]
     assert "DoF table" in result["unmapped"] and result["action_after_error"]

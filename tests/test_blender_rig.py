@@ -24,10 +24,16 @@ RESULT["controls"] = [n for n in ("upper_arm_fk.R", "hand_ik.R", "foot_ik.L", "t
 """
 
 
+def _missing(deform: list[str], def_bones: list[str]) -> list[str]:
+    """Our deforming bones with no ``DEF-`` bone of the same name on the generated rig."""
+    return [b for b in deform if f"DEF-{b}" not in def_bones]
+
+
 @pytest.mark.blender
 def test_rigify_generates_a_control_rig_from_the_builtin_armature(tmp_path):
     r = run_blender(SCRIPT, tmp_path)
     assert r["generate"] == ["FINISHED"]
-    missing = [b for b in r["deform"] if f"DEF-{b}" not in r["def_bones"]]
-    assert missing == [], missing
+    assert _missing(r["deform"], r["def_bones"]) == [], _missing(r["deform"], r["def_bones"])
+    # negative control: the same check on the rig's list with one DEF- bone left out names it
+    assert _missing(r["deform"], [b for b in r["def_bones"] if b != "DEF-forearm.R"]) == ["forearm.R"]
     assert r["controls"] == ["upper_arm_fk.R", "hand_ik.R", "foot_ik.L", "torso", "head"]

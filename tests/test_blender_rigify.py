@@ -39,7 +39,8 @@ from synergy_control.synergy_addon.character import rig as rigdata
 from synergy_control.synergy_addon.character.skeleton import build_skeleton, segment_poses
 addon_utils.enable("rigify", default_set=True)
 scene = bpy.context.scene
-scene.render.fps, scene.render.fps_base, scene.frame_start = 100, 1.0, 1
+# 50 fps, 21 frames: each keyed or measured frame evaluates the whole rig (the main cost)
+scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
 sk = build_skeleton(1.75, 70.0)
 arm = character.build_armature(sk)
 character.set_rigify_types(arm)
@@ -52,7 +53,7 @@ RESULT["rig"] = rig.name
 
 # the solve's result: a recorded whole body with the muscle-driven arm simulated
 names = sk.dof_names
-t = np.arange(41) / 100.0
+t = np.arange(21) / 50.0
 q = np.zeros((len(names), t.size))
 for i, d in enumerate(sk.dofs):
     if d.type == "rotation":

@@ -1,7 +1,7 @@
-"""The Solve and Results operators on the generated throwing sample (with a
-quick optimiser budget): the same r^2 as the command line, the result keyed
-onto the built-in character, exports, save and reload, a failed and a
-cancelled run that change nothing."""
+"""The Solve and Results operators on the generated throwing sample (its
+first 4 throws, a quick optimiser budget): the same r^2 as the command line,
+the result keyed onto the built-in character, exports, save and reload, a
+failed and a cancelled run that change nothing."""
 
 from __future__ import annotations
 
@@ -23,6 +23,12 @@ def quick_config(tmp_path):
     from synergy_addon.config import dump_config, load_config
 
     config = load_config(THROWING)
+    # the first 4 throws (the replayed one first), one validated: the claims here
+    # are about the Blender side and agreement with the command line, not quality
+    config.trials.windows = config.trials.windows[:4]
+    config.trials.names = config.trials.names[:4]
+    config.trials.validate = [1]
+    config.synergies.restarts = 3
     config.solve.parameter_evaluations = 20
     config.solve.coefficient_iterations = 3
     config.output.plots = False
@@ -32,8 +38,8 @@ def quick_config(tmp_path):
     return path
 
 
-def _assert_cli_gives(cfg, folder, r2) -> None:
-    """``python -m synergy_addon solve cfg`` writes the r^2 ``r2`` (to 1e-12) into ``folder``."""
+def _cli_r2(cfg, folder) -> dict:
+    """The r^2 that ``python -m synergy_addon solve cfg`` writes into ``folder``."""
     subprocess.run(
         [sys.executable, "-m", "synergy_addon", "solve", str(cfg), "--out", str(folder), "--no-plots"],
         cwd=REPO,
@@ -41,10 +47,14 @@ def _assert_cli_gives(cfg, folder, r2) -> None:
         capture_output=True,
         text=True,
     )
-    cli = json.loads((folder / "results.json").read_text())
+    return json.loads((folder / "results.json").read_text())["r2"]
+
+
+def _assert_same_r2(cli: dict, r2: dict) -> None:
+    """Every stage's and DoF's r^2 of ``r2`` equals the command line's ``cli`` to 1e-12."""
     for stage, table in r2.items():
         for dof, value in table.items():
-            assert cli["r2"][stage][dof] == pytest.approx(value, abs=1e-12)
+            assert cli[stage][dof] == pytest.approx(value, abs=1e-12), (stage, dof)
 
 
 def _solve_apply_export_reload(cfg, out, blend) -> str:
@@ -81,6 +91,9 @@ def _solve_apply_export_reload(cfg, out, blend) -> str:
         rest = rig.rest_pose(sk)[sk.dof_index("elbow_flexion_r")]  # channels hold the angle from the rest pose
         RESULT["elbow_keyed"] = (sign * animation.sample(fc, frames) + rest).tolist()
         RESULT["elbow_sim"] = [float(np.interp(x, t_sim, q_sim[dofs.index("elbow_flexion_r")])) for x in t_pick]
+        # negative control: the simulation a quarter second later is not what was keyed
+        RESULT["elbow_sim_late"] = [float(np.interp(x + 0.25, t_sim, q_sim[dofs.index("elbow_flexion_r")]))
+                                    for x in t_pick]
         RESULT["frame_end"] = scene.frame_end
         body = s.body_mesh
         RESULT["body_action"] = body.animation_data.action.name
@@ -109,6 +122,8 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
     assert result["build"] == ["FINISHED"] and result["apply"] == ["FINISHED"]
     assert result["action"].endswith("coefficients") and result["recording_kept"]
     assert np.allclose(result["elbow_keyed"], result["elbow_sim"], atol=2e-3)
+    # negative control: the same check on the simulation shifted in time fails
+    assert not np.allclose(result["elbow_keyed"], result["elbow_sim_late"], atol=2e-3)
     assert result["frame_end"] > 30
     stages = {row[1] for row in result["r2_rows"]}
     assert stages == {"raw", "parameters", "coefficients"}
@@ -127,7 +142,13 @@ def test_solve_apply_export_reload_and_cli(tmp_path):
     assert "<mujoco" in (out / "model.xml").read_text()
 
     # The command line on the same config: the same r^2 to the last digit.
-    _assert_cli_gives(cfg, tmp_path / "cli", result["r2"])
+    cli = _cli_r2(cfg, tmp_path / "cli")
+    _assert_same_r2(cli, result["r2"])
+    # negative control: one r^2 off by 1e-9 fails the same comparison
+    off = json.loads(json.dumps(result["r2"]))
+    off["coefficients"]["elbow_flexion_r"] += 1e-9
+    with pytest.raises(AssertionError):
+        _assert_same_r2(cli, off)
     # The exported scene config reproduces the solve settings.
     from synergy_addon.config import load_config
 

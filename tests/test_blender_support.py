@@ -182,95 +182,113 @@ def test_register_unregister_twice(tmp_path, python):
     assert {"import_emg", "extract", "cancel_job"} <= set(result["ops"])
 
 
+# A recording layout that checks every property, list and operator name
+# against the real RNA (background mode has no region to draw in), and
+# draw_all(), which draws every panel of panels.main with it.
+RECORDING_LAYOUT = """
+from synergy_control.panels import main
+errors, drawn = [], []
+
+class _Layout:
+    # Records calls; validates property names against the real RNA.
+    def __init__(self):
+        self.calls = []
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.calls.append(name)
+            if name in ("prop",) and len(args) >= 2:
+                data, prop = args[0], args[1]
+                if prop not in data.bl_rna.properties:
+                    raise AttributeError(f"no property {prop} on {data}")
+            if name == "prop_search":
+                for data, prop in ((args[0], args[1]), (args[2], args[3])):
+                    if prop not in data.bl_rna.properties:
+                        raise AttributeError(f"no property {prop} on {data}")
+            if name == "template_list":
+                data, prop = args[2], args[3]
+                if prop not in data.bl_rna.properties:
+                    raise AttributeError(f"no collection {prop}")
+            if name == "operator":
+                module, _, opname = args[0].partition(".")
+                if not hasattr(bpy.types, f"{module.upper()}_OT_{opname}"):
+                    raise AttributeError(f"unknown operator {args[0]}")
+            if name == "icon":
+                return 0
+            return _Layout() if name in ("row", "column", "box", "split") else None
+        def __setattr__(self, name, value):
+            object.__setattr__(self, name, value)
+        return call
+
+class _Fake:
+    def __init__(self, layout):
+        self.layout = _Layout()
+
+def draw_all(classes=None):
+    for cls in main.CLASSES if classes is None else classes:
+        if not issubclass(cls, bpy.types.Panel):
+            continue
+        panel = _Fake(None)
+        try:
+            cls.draw(panel, bpy.context)
+            drawn.append(cls.__name__)
+        except Exception as exc:
+            errors.append(f"{cls.__name__}: {type(exc).__name__}: {exc}")
+"""
+
+# Stored data and a running job: the panels take their other branches.
+FULL_SCENE = """
+import numpy as np
+from synergy_control.operators import activation, character, store, synergies
+from synergy_control.synergy_addon.character.skeleton import build_skeleton
+scene = bpy.context.scene
+store.put(scene, "recording", {"channels": ["a"], "rate_hz": 2000.0, "n_samples": 4000,
+                               "source": "/x/emg.c3d"})
+res = {"W": np.eye(2), "C": np.ones((2, 5)), "envelopes": np.ones((2, 5)), "vaf_curve": np.array([0.8, 1.0]),
+       "n": 2, "vaf": 1.0, "vaf_per_muscle": np.ones(2), "rate_hz": 100.0, "boundaries": np.array([0, 5]),
+       "muscles": ["a", "b"], "channels": ["a", "b"], "settings": {}}
+synergies.store_synergies(scene, res)
+synergies.plot_image(res)
+store.put(scene, "results", {"stages": ["raw"], "summary": {}})
+bpy.context.window_manager.synergy_job.message = "a refusal that the main panel shows on two lines or more"
+scene.synergy.armature = character.build_armature(build_skeleton(1.8, 75.0))
+row = scene.synergy.r2.add()
+row.name, row.stage, row.r2, row.paper_r2 = "elbow_flexion_r", "raw", 0.5, 0.9
+m = scene.synergy.muscles.add()
+m.name, m.optimised = "biceps", True
+scene.synergy.dofs.add().name = "elbow_flexion_r"
+scene.synergy.config_path = "/x/solve.toml"
+activation.legend_image("HEAT")
+job = bpy.context.window_manager.synergy_job
+job.running, job.progress, job.stage = True, 0.4, "NMF"
+"""
+
+# negative control: a panel drawing a property that does not exist is reported
+BROKEN_PANEL = """
+class SYNERGY_PT_broken(bpy.types.Panel):
+    bl_label, bl_space_type, bl_region_type = "Broken", "VIEW_3D", "UI"
+    def draw(self, context):
+        self.layout.prop(context.scene.synergy, "no_such_setting")
+draw_all([SYNERGY_PT_broken])
+RESULT["broken"] = {"errors": list(errors), "drawn": list(drawn)}
+"""
+
+
 @pytest.mark.blender
 def test_panels_draw_in_background(tmp_path):
-    # Panel.draw runs with a recording layout that checks every property, list and
-    # operator name against the real RNA (background mode has no region to draw in).
-    result = run_blender(
-        """
-        import numpy as np
-        from synergy_control.operators import store, synergies
-        from synergy_control.panels import main
-        scene = bpy.context.scene
-        errors, drawn = [], []
-
-        def draw_all():
-            wm = bpy.context.window_manager
-            for cls in main.CLASSES:
-                if not issubclass(cls, bpy.types.Panel):
-                    continue
-                panel = _Fake(None)
-                try:
-                    cls.draw(panel, bpy.context)
-                    drawn.append(cls.__name__)
-                except Exception as exc:
-                    errors.append(f"{cls.__name__}: {type(exc).__name__}: {exc}")
-
-        class _Layout:
-            # Records calls; validates property names against the real RNA.
-            def __init__(self):
-                self.calls = []
-            def __getattr__(self, name):
-                def call(*args, **kwargs):
-                    self.calls.append(name)
-                    if name in ("prop",) and len(args) >= 2:
-                        data, prop = args[0], args[1]
-                        if prop not in data.bl_rna.properties:
-                            raise AttributeError(f"no property {prop} on {data}")
-                    if name == "prop_search":
-                        for data, prop in ((args[0], args[1]), (args[2], args[3])):
-                            if prop not in data.bl_rna.properties:
-                                raise AttributeError(f"no property {prop} on {data}")
-                    if name == "template_list":
-                        data, prop = args[2], args[3]
-                        if prop not in data.bl_rna.properties:
-                            raise AttributeError(f"no collection {prop}")
-                    if name == "operator":
-                        module, _, opname = args[0].partition(".")
-                        if not hasattr(bpy.types, f"{module.upper()}_OT_{opname}"):
-                            raise AttributeError(f"unknown operator {args[0]}")
-                    if name == "icon":
-                        return 0
-                    return _Layout() if name in ("row", "column", "box", "split") else None
-                def __setattr__(self, name, value):
-                    object.__setattr__(self, name, value)
-                return call
-
-        class _Fake:
-            def __init__(self, layout):
-                self.layout = _Layout()
-
-        draw_all()
-        RESULT["empty"] = {"errors": list(errors), "drawn": list(drawn)}
-        errors.clear(); drawn.clear()
-        # With stored data and a running job the panels take their other branches.
-        store.put(scene, "recording", {"channels": ["a"], "rate_hz": 2000.0, "n_samples": 4000,
-                                       "source": "/x/emg.c3d"})
-        res = {"W": np.eye(2), "C": np.ones((2, 5)), "envelopes": np.ones((2, 5)), "vaf_curve": np.array([0.8, 1.0]),
-               "n": 2, "vaf": 1.0, "vaf_per_muscle": np.ones(2), "rate_hz": 100.0, "boundaries": np.array([0, 5]),
-               "muscles": ["a", "b"], "channels": ["a", "b"], "settings": {}}
-        synergies.store_synergies(scene, res)
-        synergies.plot_image(res)
-        store.put(scene, "results", {"stages": ["raw"], "summary": {}})
-        bpy.context.window_manager.synergy_job.message = "a refusal that the main panel shows on two lines or more"
-        from synergy_control.operators import character
-        from synergy_control.synergy_addon.character.skeleton import build_skeleton
-        scene.synergy.armature = character.build_armature(build_skeleton(1.8, 75.0))
-        row = scene.synergy.r2.add()
-        row.name, row.stage, row.r2, row.paper_r2 = "elbow_flexion_r", "raw", 0.5, 0.9
-        m = scene.synergy.muscles.add()
-        m.name, m.optimised = "biceps", True
-        scene.synergy.dofs.add().name = "elbow_flexion_r"
-        scene.synergy.config_path = "/x/solve.toml"
-        from synergy_control.operators import activation
-        activation.legend_image("HEAT")
-        job = bpy.context.window_manager.synergy_job
-        job.running, job.progress, job.stage = True, 0.4, "NMF"
-        draw_all()
-        RESULT["full"] = {"errors": list(errors), "drawn": list(drawn)}
-        """,
-        tmp_path,
+    script = (
+        RECORDING_LAYOUT
+        + "draw_all()\n"
+        + 'RESULT["empty"] = {"errors": list(errors), "drawn": list(drawn)}\n'
+        + "errors.clear(); drawn.clear()\n"
+        + FULL_SCENE
+        + "draw_all()\n"
+        + 'RESULT["full"] = {"errors": list(errors), "drawn": list(drawn)}\n'
+        + "errors.clear(); drawn.clear()\n"
+        + BROKEN_PANEL
     )
+    result = run_blender(script, tmp_path)
     for case in ("empty", "full"):
         assert result[case]["errors"] == [], result[case]["errors"]
         assert len(result[case]["drawn"]) == 10
+    broken = result["broken"]
+    assert broken["drawn"] == [] and "no_such_setting" in " ".join(broken["errors"]), broken
