@@ -14,6 +14,14 @@ SHARED_DATA = Path(os.environ.get("SYNERGY_SHARED_DATA", REPO.parent / "shared" 
 SAMPLES = REPO / "samples"
 
 
+def pytest_configure(config) -> None:
+    # MuJoCo's warnings of the in-process tests (unstable simulations on purpose) go to the
+    # log, as the command line and the extension send them, not to a MUJOCO_LOG.TXT in the tree.
+    from synergy_addon.outputs_process import route_mujoco_log
+
+    route_mujoco_log()
+
+
 @pytest.fixture
 def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
