@@ -62,7 +62,8 @@ class _NoteHandler(logging.Handler):
         self.job, self.thread = job, threading.get_ident()
 
     def emit(self, record: logging.LogRecord) -> None:
-        if record.thread != self.thread:
+        # MuJoCo's own warnings come from candidates a search rejects anyway: console only
+        if record.thread != self.thread or record.name == "synergy_addon.mujoco":
             return
         try:
             self.job.queue.put(Message("note", stage=record.getMessage()))

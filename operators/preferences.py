@@ -67,6 +67,8 @@ def apply_level(level: str) -> int:
     if _saved is None:
         others = [h for h in tree.handlers if not getattr(h, "synergy_console", False)]
         _saved = (tree.level, others, tree.propagate)
+    if _handler in tree.handlers:  # only the level: a running job's note handler stays
+        return logs.set_level(level)
     return logs.set_level(level, handler=_handler)
 
 
@@ -78,7 +80,9 @@ def release() -> None:
     tree = _tree()
     level, handlers, propagate = _saved
     tree.setLevel(level)
-    tree.handlers[:] = handlers
+    tree.removeHandler(_handler)
+    for h in handlers:
+        tree.addHandler(h)
     tree.propagate = propagate
     _saved = None
 

@@ -57,6 +57,14 @@ def _defaults():
 
 SOLVER, SUBJECT, SYNERGIES, PROCESSING = _defaults()
 
+# The Recording panel's "Hip joint centre": Blender identifiers are the names of the config's
+# HipJointCentre members (``HipJointCentre[identifier]``), the solve's [motion] hip_joint_centre.
+HIP_JOINT_CENTRE_ITEMS = [
+    ("MARKER_SET", "Marker set", "As the marker set says (Plug-in Gait's: Davis; otherwise the template's)"),
+    ("DAVIS", "Davis", "Plug-in Gait's regression from the pelvis markers LASI, RASI, LPSI, RPSI"),
+    ("TEMPLATE", "Template", "The marker set's hip centres, fitted like the other markers"),
+]
+
 # Dynamic enum items must stay referenced while Blender shows them.
 _ITEMS_CACHE: dict[str, list] = {}
 NO_ITEM = "NONE"
@@ -198,11 +206,11 @@ def _armature_poll(self, obj) -> bool:
 
 
 def _config_path_update(self, context) -> None:
-    """Show the chosen config's subject in the Character panel.
+    """Show the chosen config's subject and hip joint centre rule in the panels.
 
-    The panels' height and mass override a config file when they differ (so
+    The panels' height, mass and hip joint centre override a config file (so
     what is shown is what runs); copying the file's values here keeps a
-    freshly chosen file's subject instead of the panel's previous one. A file
+    freshly chosen file's instead of the panel's previous ones. A file
     that does not load is left for the Run operator to report.
     """
     from ..synergy_addon.config import load_config
@@ -211,11 +219,12 @@ def _config_path_update(self, context) -> None:
     if not self.config_path:
         return
     try:
-        subject = load_config(bpy.path.abspath(self.config_path)).subject
+        config = load_config(bpy.path.abspath(self.config_path))
     except (SynergyError, OSError):
         return
-    self.height_m = subject.height_m
-    self.mass_kg = subject.mass_kg
+    self.height_m = config.subject.height_m
+    self.mass_kg = config.subject.mass_kg
+    self.hip_joint_centre = config.motion.hip_joint_centre.name
 
 
 def _mesh_poll(self, obj) -> bool:
@@ -233,6 +242,13 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     emg_path: StringProperty(name="EMG file", subtype="FILE_PATH", description="The imported raw EMG file")
     motion_path: StringProperty(
         name="Motion file", subtype="FILE_PATH", description="The imported motion (BVH or FBX)"
+    )
+    hip_joint_centre: EnumProperty(
+        name="Hip joint centre",
+        items=HIP_JOINT_CENTRE_ITEMS,
+        default="MARKER_SET",
+        description="Where the hip joint centres of a marker recording (C3D, TRC) go in its inverse "
+        "kinematics: the solve's [motion] hip_joint_centre",
     )
     channels: CollectionProperty(type=SYNERGY_PG_channel, description="EMG channels of the recording")
     channel_index: IntProperty(default=0, description="Selected EMG channel")

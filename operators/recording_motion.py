@@ -1,10 +1,12 @@
 """Recording sub-panel operators for motion: import BVH/FBX onto an armature,
-map the model's DoF onto its bones, import markers as keyed empties."""
+map the model's DoF onto its bones, import markers as keyed empties (reporting the
+marker set, the hip joint centre rule and the down-weighted markers the solve's IK uses)."""
 
 from __future__ import annotations
 
 import difflib
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import bpy
@@ -266,13 +268,64 @@ def build_marker_empties(context, markers, name: str):
     return parent
 
 
+def marker_fit_plan(markers, height_m: float, mass_kg: float, rule: str) -> list[tuple[str, str]]:
+    """What the solve's inverse kinematics will do with ``markers``: (report level, sentence) pairs (no bpy).
+
+    The marker set it picks (:func:`~synergy_addon.mocap.reader.guess_marker_set`), the hip joint
+    centre rule it applies (``rule``, a :class:`~synergy_addon.config.HipJointCentre` spelling:
+    "marker_set" defers to the set's ``[model] hip_joint_centre``) and the markers of the file it
+    fits at lower weight, with why (:func:`~synergy_addon.mocap.diagnostics.down_weighted_markers`,
+    the IK summary's ``down_weighted``).
+    """
+    from ..synergy_addon.character.skeleton import build_skeleton
+    from ..synergy_addon.mocap.diagnostics import down_weighted_markers
+    from ..synergy_addon.mocap.kinematics import model_from_skeleton
+    from ..synergy_addon.mocap.markers import find_label
+    from ..synergy_addon.mocap.pelvis import PELVIS_MARKERS
+    from ..synergy_addon.mocap.reader import guess_marker_set
+
+    try:
+        ms = guess_marker_set(markers)
+    except SynergyError as exc:
+        return [("WARNING", f"{exc}; the solve cannot fit these markers")]
+    found = [m for m in ms.markers if find_label(m, markers.labels) is not None]
+    if rule != "marker_set":
+        hjc, why = rule, "chosen"
+    else:
+        hjc = ms.model.get("hip_joint_centre", "template")
+        why = "the marker set's" if "hip_joint_centre" in ms.model else "the default"
+    out = [("INFO", f"IK: marker set '{ms.name}', hip joint centre {hjc} ({why})")]
+    missing = [n for n in PELVIS_MARKERS if n not in {m.name for m in found}]
+    if hjc == "davis" and missing:
+        then = (
+            "the solve fits the template's"
+            if rule == "marker_set"
+            else "choose Template under Hip joint centre"
+        )
+        message = f"hip joint centre davis needs the pelvis markers, {', '.join(missing)} missing: {then}"
+        out.append(("WARNING", message))
+    model = model_from_skeleton(
+        build_skeleton(height_m, mass_kg), root=ms.model.get("root"), dofs=ms.model.get("dofs")
+    )
+    low: dict[tuple[float, str], list[str]] = {}
+    for name, weight, reason in down_weighted_markers(replace(ms, markers=found), model):
+        low.setdefault((weight, reason), []).append(name)
+    groups = [f"{', '.join(names)} at weight {w:g} ({reason})" for (w, reason), names in low.items()]
+    if groups:
+        out.append(("INFO", "IK trusts less: " + "; ".join(groups)))
+    return out
+
+
 class SYNERGY_OT_import_markers(IdleOperator, bpy.types.Operator, ImportHelper):
-    """Import marker trajectories (C3D, TRC, Vicon Nexus CSV) as keyed empties"""
+    """Import marker trajectories (C3D, TRC, Vicon Nexus CSV) as keyed empties; report how the solve fits them"""
 
     bl_idname = "synergy.import_markers"
     bl_label = "Import Markers"
 
     filter_glob: StringProperty(default="*.c3d;*.trc;*.csv", options={"HIDDEN"})
+
+    def draw(self, context):
+        self.layout.prop(context.scene.synergy, "hip_joint_centre")
 
     def run(self, context):
         from ..synergy_addon.io import read_markers
@@ -291,4 +344,8 @@ class SYNERGY_OT_import_markers(IdleOperator, bpy.types.Operator, ImportHelper):
             {"INFO"},
             f"{len(markers.labels)} markers, {markers.n_frames} frames at {markers.rate_hz:g} Hz under '{parent.name}'",
         )
+        s = context.scene.synergy
+        rule = s.hip_joint_centre.lower()  # the HipJointCentre member's spelling
+        for level, sentence in marker_fit_plan(markers, s.height_m, s.mass_kg, rule):
+            self.report({level}, sentence)
         return {"FINISHED"}

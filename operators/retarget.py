@@ -78,28 +78,6 @@ def rest_bvh(arm, rate_hz: float = 100.0):
     return bvh
 
 
-def with_rotations(bvh, G: np.ndarray, root_positions: np.ndarray | None = None):
-    """A copy of ``bvh`` whose frames have the world rotations ``G`` (n_frames, n_joints, 3, 3)."""
-    from ..synergy_addon.io.bvh import BVHFile, matrix_to_euler
-
-    n_f = G.shape[0]
-    motion = np.zeros((n_f, bvh.motion.shape[1]))
-    for k, j in enumerate(bvh.joints):
-        local = G[:, k] if j.parent is None else np.swapaxes(G[:, j.parent], 1, 2) @ G[:, k]
-        c = j.first_channel
-        if j.parent is None:
-            motion[:, c : c + 3] = j.offset if root_positions is None else root_positions
-            c += 3
-        motion[:, c : c + 3] = matrix_to_euler(local, "XYZ")
-    return BVHFile(
-        joints=bvh.joints,
-        frame_time_s=bvh.frame_time_s,
-        motion=motion,
-        source=bvh.source,
-        length_unit_m=bvh.length_unit_m,
-    )
-
-
 def segment_mapping(arm, dof_bones: dict[str, str], skeleton) -> dict[str, str]:
     """Model segment -> bone: guessed from the names, the DoF table's bones first (as the solver reads a BVH)."""
     from ..synergy_addon.io.bvh import guess_bone_mapping

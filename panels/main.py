@@ -109,6 +109,8 @@ class SYNERGY_PT_recording(SidebarPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("synergy.import_motion", icon="ARMATURE_DATA")
         op(row, "synergy.import_markers", text="Markers (C3D)", icon="EMPTY_DATA")
+        # the rule of the markers' hip joint centres, in the import's report and the solve's IK
+        layout.prop(s, "hip_joint_centre")
         layout.operator("synergy.import_emg", icon="IMPORT")
         meta = stored_meta(context.scene, "recording")
         if meta:

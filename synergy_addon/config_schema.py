@@ -5,7 +5,7 @@ reads from TOML (``config_check`` checks, ``config_write`` writes back);
 ``docs/config.md`` is the reference of every field.
 
 Options are :class:`~synergy_addon.choices.Choice` enums (:class:`MotionFormat`,
-:class:`AngleUnits`, :class:`EMGFormat`, :class:`Stage`, :class:`ParameterMode`,
+:class:`AngleUnits`, :class:`HipJointCentre`, :class:`EMGFormat`, :class:`Stage`, :class:`ParameterMode`,
 :class:`CoefficientMethod`): a field annotated with one (or a list of one) is parsed
 by ``config_check.parse_options``, and its members equal their TOML spellings, so
 ``config.solve.stages == ["raw", "parameters"]`` and the written TOML keep the plain strings.
@@ -38,6 +38,19 @@ class AngleUnits(Choice):
     AUTO = "auto"
     DEG = "deg"
     RAD = "rad"
+
+
+class HipJointCentre(Choice):
+    """Where a marker recording's hip joint centres are placed (``mocap/pelvis.py``).
+
+    ``marker_set``: as the marker set's ``[model] hip_joint_centre`` says (the template's
+    when it says nothing); ``davis``: Plug-in Gait's regression from the pelvis markers;
+    ``template``: the template's hip centres, fitted like the other markers.
+    """
+
+    MARKER_SET = "marker_set"
+    DAVIS = "davis"
+    TEMPLATE = "template"
 
 
 class EMGFormat(Choice):
@@ -78,6 +91,7 @@ class CoefficientMethod(Choice):
 MOTION_FORMATS = tuple(MotionFormat)
 EMG_FORMATS = tuple(EMGFormat)
 ANGLE_UNITS = tuple(AngleUnits)
+HIP_JOINT_CENTRES = tuple(HipJointCentre)
 STAGES = tuple(Stage)
 PARAMETER_MODES = tuple(ParameterMode)
 COEFFICIENT_METHODS = tuple(CoefficientMethod)
@@ -101,7 +115,8 @@ class MotionConfig:
     DoF left out of the table are read by their own name when the file has
     them, and held at the standing pose otherwise. ``bones`` maps model
     segments to BVH bones (guessed from the names when left out); ``markers``
-    names the marker set (template or file) of a C3D/TRC marker recording. ``scale`` multiplies
+    names the marker set (template or file) of a C3D/TRC marker recording and ``hip_joint_centre``
+    the rule placing its hip joint centres (ignored, warned, for other motion). ``scale`` multiplies
     a column (use -1 where the file's sign convention is opposite); ``offset_deg``
     is added after the unit conversion (degrees, converted to radians).
     """
@@ -111,6 +126,7 @@ class MotionConfig:
     units: AngleUnits = AngleUnits.AUTO
     rate_hz: float = 0.0
     markers: str = ""
+    hip_joint_centre: HipJointCentre = HipJointCentre.MARKER_SET
     dofs: dict[str, str] = field(default_factory=dict)
     bones: dict[str, str] = field(default_factory=dict)
     scale: dict[str, float] = field(default_factory=dict)

@@ -94,6 +94,9 @@ def level_from_flags(verbose: int = 0, quiet: bool = False) -> LogLevel:
 def set_level(level: LogLevel | str | int, *, handler: logging.Handler | None = None) -> int:
     """Set the level of the whole tree; with ``handler``, make it the tree's only handler.
 
+    Handlers are swapped under logging's lock, so a record logged meanwhile by another
+    thread (a Blender job) reaches the old handler or the new one.
+
     ``level`` is a :class:`LogLevel`, its spelling (``"info"``) or a ``logging`` number
     (:func:`parse_level`). Returns the number set. An unknown spelling raises ``ValueError``
     naming the choices; the tree is then left as it was.
@@ -102,6 +105,9 @@ def set_level(level: LogLevel | str | int, *, handler: logging.Handler | None = 
     root = logging.getLogger(ROOT)
     root.setLevel(number)
     if handler is not None:
-        root.handlers[:] = [handler]
+        for old in list(root.handlers):  # removeHandler/addHandler take logging's lock
+            if old is not handler:
+                root.removeHandler(old)
+        root.addHandler(handler)  # once: addHandler skips a handler already there
         root.propagate = False
     return number

@@ -71,6 +71,7 @@ def test_config_from_panels_round_trips_field_by_field(tmp_path):
         s.height_m, s.mass_kg = 1.72, 68.5
         s.stage_raw, s.stage_parameters, s.stage_coefficients = False, True, True
         s.parameter_evaluations, s.coefficient_iterations = 33, 4
+        s.hip_joint_centre = "DAVIS"
         config = solve.config_from_scene(bpy.context.scene)
         RESULT["stray"] = stray_fields(config)
         back = loads_config(dump_config(config), "/")
@@ -85,6 +86,7 @@ def test_config_from_panels_round_trips_field_by_field(tmp_path):
         RESULT["values"] = {{
             "emg.file": str(config.emg.file), "emg.muscles": config.emg.muscles,
             "motion.file": str(config.motion.file), "motion.dofs": config.motion.dofs,
+            "motion.hip_joint_centre": config.motion.hip_joint_centre,
             "trials.windows": [list(w) for w in config.trials.windows], "trials.names": config.trials.names,
             "processing": config.processing,
             "synergies": [config.synergies.n, config.synergies.threshold, config.synergies.restarts],
@@ -106,6 +108,7 @@ def test_config_from_panels_round_trips_field_by_field(tmp_path):
     # "Pec" has no muscle and "Supra" is not ticked: neither is used
     assert v["emg.muscles"] == {"deltoid_anterior": "Delt_ant", "biceps": "Biceps", "triceps_long": "Triceps"}
     assert v["motion.dofs"] == {"elbow_flexion_r": "ulna_r", "shoulder_flexion_r": "humerus_r"}
+    assert v["motion.hip_joint_centre"] == "davis"  # the Recording panel's Hip joint centre
     assert v["trials.windows"] == [[0.5, 2.5], [3.0, 4.25]] and v["trials.names"] == ["lift", "hold"]
     assert v["processing"] == {
         "band_low_hz": 20.0,

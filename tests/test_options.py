@@ -52,8 +52,8 @@ def _near_miss(spelling: str) -> str:
 
 
 def test_every_option_field_of_the_schema_is_found():
-    expected = {"motion.format", "motion.units", "emg.format", "solve.stages", "solve.parameter_mode",
-                "solve.coefficient_method", "trials.validate_stages"}  # fmt: skip
+    expected = {"motion.format", "motion.units", "motion.hip_joint_centre", "emg.format", "solve.stages",
+                "solve.parameter_mode", "solve.coefficient_method", "trials.validate_stages"}  # fmt: skip
     assert set(OPTIONS) == expected
     for where, kind in OPTIONS.items():
         assert issubclass(kind, Choice)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..character.rollouts import fit_length  # noqa: F401 - part of this module's API (Public API above)
 from ..character.simulate import Simulator
 from ..errors import InputError
 from ..metrics import r_squared
@@ -48,18 +49,6 @@ class Trial:
     def target(self) -> np.ndarray:
         """Recorded muscle-DoF angles ``(n_dofs, n_steps)``, radians."""
         return self.sim.target
-
-
-def fit_length(C: np.ndarray, n: int) -> np.ndarray:
-    """C ``(N, T)`` cropped or padded with its edge values to ``n`` columns (a new array).
-
-    A trial's C(t) cut from the concatenated trials may be a sample longer or
-    shorter than the control samples of the window its simulator replays.
-    """
-    C = np.asarray(C, float)
-    if C.shape[1] >= n:
-        return C[:, :n].copy()
-    return np.concatenate([C, np.repeat(C[:, -1:], n - C.shape[1], axis=1)], axis=1)
 
 
 def check_inputs(sim: Simulator, w: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,7 @@ they take and leave is made here:
 * :func:`default_threads`: the rollout threads when none are given
 * :func:`to_steps`: control samples at a control rate, interpolated linearly onto the steps
 * :func:`batch_activation`: eq. 6 on per-step excitations, each rollout with its own time constants
+* :func:`fit_length`: C(t) cropped or padded to a simulator's control samples
 * :func:`rollout_controls`: the control array of a rollout (muscles first, then the drives)
 * :func:`full_physics_state`: the state a rollout starts from
 * :func:`clear_warnings` / :func:`raised_warnings`: MuJoCo's warnings that mean a run went wrong
@@ -128,3 +129,15 @@ def raised_warnings(datas) -> list[str]:
             if w.number > 0 and k in WARNING_NAMES
         }
     )
+
+
+def fit_length(C: np.ndarray, n: int) -> np.ndarray:
+    """C ``(N, T)`` cropped or padded with its edge values to ``n`` columns (a new array).
+
+    A trial's C(t) cut from the concatenated trials may be a sample longer or
+    shorter than the control samples of the window its simulator replays.
+    """
+    C = np.asarray(C, float)
+    if C.shape[1] >= n:
+        return C[:, :n].copy()
+    return np.concatenate([C, np.repeat(C[:, -1:], n - C.shape[1], axis=1)], axis=1)

@@ -243,11 +243,11 @@ def _calibration(problem, used_set, offsets, rms, qs) -> Calibration:
 def _log_frames(pick: np.ndarray, present: np.ndarray, known_pose: bool) -> None:
     """The calibration frames: how many of the range, the posture, the markers present."""
     log.info(
-        "calibration: %d frame(s) of %d, %s, with %d of %d markers present",
+        "calibration: %d frame(s) of %d, %s, with up to %d of %d markers present",
         len(pick),
         present.shape[0],
         "the known posture held" if known_pose else "the posture solved",
-        int(present[pick[0]].sum()),
+        int(present[pick].sum(axis=1).max(initial=0)),
         present.shape[1],
     )
     log.debug("calibration frames (of the range): %s", pick.tolist())

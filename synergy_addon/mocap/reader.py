@@ -268,12 +268,20 @@ def _static_spec(static, rec: MarkerRecording, path: Path):
     return static_rec, frames
 
 
-def read_configured_motion(motion, skeleton: Skeleton, source=None, progress=no_progress, cancel=None):
+def read_configured_motion(
+    motion,
+    skeleton: Skeleton,
+    source=None,
+    progress=no_progress,
+    cancel=None,
+    hip_joint_centre: str | None = None,
+):
     """The motion of a ``[motion]`` table (:class:`~synergy_addon.config.MotionConfig`) as model DoF.
 
     The same readers as :func:`read_motion_any`; then ``[motion.dofs]`` (file column -> DoF,
     tables only), ``scale`` and ``offset_deg``. Returns a :class:`JointTrajectory` (rad / m)
     of the DoF the file holds; muscle-driven DoF it lacks raise unless ``allow_missing``.
+    ``hip_joint_centre`` (a marker file's rule; None: the marker set's own) goes to the marker reader.
     """
     m = motion
     if m.file is None:
@@ -310,6 +318,7 @@ def read_configured_motion(motion, skeleton: Skeleton, source=None, progress=no_
         allow_missing=m.allow_missing,
         progress=progress,
         cancel=cancel,
+        hip_joint_centre=hip_joint_centre,
     )
     # capture formats come out as model DoF already: [motion.dofs] does not apply
     return map_coordinates(traj, skeleton, {}, m.scale, m.offset_deg, path)

@@ -1,17 +1,20 @@
 """What a solve reads: the character the config names, the EMG, the motion and the trial windows.
 
 * :func:`read_pipeline_emg(config) -> Recording`: the channels of ``[emg.muscles]``, renamed to model muscles;
-* :func:`read_pipeline_motion(config, skeleton) -> JointTrajectory`: model DoF (radians / metres);
+* :func:`read_pipeline_motion(config, skeleton) -> JointTrajectory`: model DoF (radians / metres),
+  a marker file's hip joint centres by ``[motion] hip_joint_centre``;
 * :func:`read_inputs(config, steps) -> Inputs`: all of them, checked against each other.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
-from ..config import SolveConfig, calibration_windows, check_model_names
-from ..errors import ConfigError
+from ..config import HipJointCentre, SolveConfig, calibration_windows, check_model_names
+from ..errors import ConfigError, SynergyWarning
 from ..logs import get_logger
 from ..recording import JointTrajectory, Recording
 from .steps import Steps
@@ -38,15 +41,44 @@ def read_pipeline_emg(config: SolveConfig) -> Recording:
     return replace(rec, channels=muscles, notes=list(rec.notes))
 
 
+# the motion formats that are markers: the ones whose hip joint centres a rule places
+MARKER_FORMATS = ("c3d", "trc")
+
+
+def hip_joint_centre_rule(config: SolveConfig) -> str | None:
+    """``[motion] hip_joint_centre`` as the marker reader takes it: None for the marker set's own rule.
+
+    A rule named for a motion that is not markers (a ``.mot`` or ``.bvh`` has no hip centre
+    to place) is ignored with a :class:`SynergyWarning`.
+    """
+    rule, m = config.motion.hip_joint_centre, config.motion
+    if rule == HipJointCentre.MARKER_SET or m.file is None:
+        return None
+    fmt = m.format if m.format != "auto" else Path(m.file).suffix.lower().lstrip(".")
+    if fmt not in MARKER_FORMATS:
+        warnings.warn(
+            f"{config.source or 'config'}: [motion] hip_joint_centre = '{rule}' is ignored: the motion "
+            f"{Path(m.file).name} is not markers (.c3d, .trc), so it has no hip joint centre to place",
+            SynergyWarning,
+            stacklevel=3,
+        )
+        return None
+    log.info("hip joint centre rule from the config: %s", rule)
+    return str(rule)
+
+
 def read_pipeline_motion(config: SolveConfig, skeleton) -> JointTrajectory:
     """The recorded motion as model DoF (radians / metres), mapped by ``[motion.dofs]``.
 
     The one motion reader of :mod:`synergy_addon.mocap.reader` (the ``motion`` command's),
-    then ``[motion.dofs]``, ``scale`` and ``offset_deg``.
+    then ``[motion.dofs]``, ``scale`` and ``offset_deg``; a marker file's hip joint centres
+    by ``[motion] hip_joint_centre`` (:func:`hip_joint_centre_rule`).
     """
     from ..mocap.reader import read_configured_motion
 
-    return read_configured_motion(config.motion, skeleton, source=config.source)
+    return read_configured_motion(
+        config.motion, skeleton, source=config.source, hip_joint_centre=hip_joint_centre_rule(config)
+    )
 
 
 def check_windows(config: SolveConfig, emg: Recording, motion: JointTrajectory) -> list[tuple[float, float]]:

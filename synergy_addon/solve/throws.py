@@ -28,7 +28,8 @@ class Throws:
 
     def trial(self, i: int, C_all: np.ndarray | None = None, W: np.ndarray | None = None):
         """The :class:`~synergy_addon.adaptation.objectives.Trial` of window ``i`` (C from ``C_all``, default the chosen N's)."""
-        from ..adaptation.objectives import Trial, fit_length
+        from ..adaptation.objectives import Trial
+        from ..character.rollouts import fit_length
         from ..character.simulate import Simulator
         from ..io.limits import check_simulation_budget  # refused up front, with the step count
 

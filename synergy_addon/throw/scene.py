@@ -24,8 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..adaptation.objectives import fit_length
-from ..character.rollouts import rollout_controls
+from ..character.rollouts import fit_length, rollout_controls
 from ..logs import get_logger
 from .aim import turned_motion
 from .ball import BALL_BODY, GRIP, BallSpec, add_ball, flight_path
