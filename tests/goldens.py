@@ -68,6 +68,11 @@ def read_png(path: Path) -> np.ndarray:
     return img
 
 
+def ink(image: np.ndarray) -> float:
+    """Fraction of a figure's pixels that are not near-white: a drawn figure has some, a blank one none."""
+    return float(np.mean(image[..., :3].min(axis=-1) < 0.8))
+
+
 def image_difference(a: np.ndarray, b: np.ndarray) -> float:
     """Fraction of pixels whose largest channel difference exceeds PIXEL_TOLERANCE (1.0 for other sizes)."""
     if a.shape != b.shape:

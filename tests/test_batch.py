@@ -159,6 +159,10 @@ def test_dask_cluster_faults_then_resume(tmp_path):
     assert {"r2_per_dof.png", "vaf_curves.png", "synergy_similarity.png", "synergy_similarity.csv"} <= {
         p.name for p in report.iterdir()
     }
+    from goldens import ink, read_png
+
+    for name in ("r2_per_dof.png", "vaf_curves.png", "synergy_similarity.png"):
+        assert ink(read_png(report / name)) > 0.01, name  # drawn, not only written
     (pair,) = (report / "synergy_similarity.csv").read_text().splitlines()[1:]
     assert (
         pair.startswith("2,") and abs(float(pair.split(",")[3]) - 1.0) < 1e-9

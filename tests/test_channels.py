@@ -11,7 +11,10 @@ from synergy_addon.io import read_emg
 from synergy_addon.recording import Recording
 from synergy_addon.synergies.channels import channel_quality, clinical_muscle, listed, relabel_units
 
-needs_data = pytest.mark.skipif(not SHARED_DATA.is_dir(), reason="../shared/data is not here")
+# the real recordings are read in place; the generated-data tests below cover the same functions
+needs_data = pytest.mark.skipif(
+    not SHARED_DATA.is_dir(), reason=f"real recordings not found at {SHARED_DATA} (set SYNERGY_SHARED_DATA)"
+)
 
 
 def test_clinical_labels_with_side_prefixes():

@@ -52,7 +52,7 @@ def test_step_response_equals_the_continuous_one():
         t = np.arange(n) * te
         y = activation_filter(np.ones(n), te, initial="zero")
         assert np.abs(y - continuous_step_response(t)).max() < 1e-12
-    # the printed b0 does not (about 0.16 off right after the step)
+    # negative control: the printed b0 does not (about 0.16 off right after the step)
     t = np.arange(40) * 0.01
     y = activation_filter(np.ones(40), 0.01, initial="zero", paper_b0=True)
     assert np.abs(y - continuous_step_response(t)).max() > 0.1

@@ -147,10 +147,15 @@ def _solve(path: Path, **solve):
         return run_pipeline(config)
 
 
-# The cheap budget of the end-to-end check (about 13 Levenberg-Marquardt iterations of the
-# 29 parameters), and what it must reach after C(t):
-# mean r^2 over the three DoF.
-CHEAP = {"parameter_evaluations": 400, "coefficient_iterations": 6}
+# The cheap budget of the end-to-end check, and what it must reach after C(t): mean r^2 over
+# the three DoF. The budget was chosen on the short TUNING arms 00 to 07 (family seed 0, their
+# first two throws) with `tests/budget_sweep.py short`, solved exactly as here (17 December
+# 2026): the cheapest budget tried whose worst mean after C(t) stays 0.1 above the bound.
+# 200 simulations, 3 C(t) iterations, no restarts: 0.990, 0.999, 0.884, 0.993, 0.999, 0.995,
+# 0.934, 0.999; with the 2 restarts 0.930 at worst, but arms 00, 02 and 06 then take 3 times as
+# long; 150 without restarts: 0.801 at worst; 100 and 3 with restarts: 0.615 at worst; 400 and
+# 6 (the budget before, chosen on this TEST arm): 0.995 or more.
+CHEAP = {"parameter_evaluations": 200, "coefficient_iterations": 3, "parameter_restarts": 0}
 END_TO_END_MEAN_R2 = 0.75
 
 
@@ -162,16 +167,25 @@ def test_a_test_arm_solves_through_the_pipeline(written):
     assert mean["coefficients"] > mean["raw"]
     # negative control: a stage-2 budget of 10 simulations does not reach it
     crippled = _solve(path, **{**CHEAP, "parameter_evaluations": 10, "coefficient_iterations": 1})
-    assert float(np.mean(list(crippled.r2["coefficients"].values()))) < END_TO_END_MEAN_R2
+    crippled_mean = float(np.mean(list(crippled.r2["coefficients"].values())))
+    assert crippled_mean < END_TO_END_MEAN_R2
+    print("end to end, mean r^2:", mean, "crippled, after C(t):", crippled_mean)
 
 
 # Stage 2 calibrated on the first throw to each distance (the arm config's
 # `calibrate`) must hold on throws it never saw: the issue's target, median
-# r^2 >= 0.90 per DoF with the recorded C(t). The threshold is the issue's; on
-# the TUNING arms 0 to 7 every median reached 0.957 or more; checked here on a
-# TEST arm.
+# r^2 >= 0.90 per DoF with the recorded C(t), checked here on a TEST arm.
 VALIDATION_MEDIAN_R2 = 0.90
 VALIDATE = [1, 7, 13]  # the second throw to each distance
+# Stage 2's budget here is the released default (1500 simulations, 2 restarts), whose figures
+# are the benchmark's on the EVALUATION arms. A smaller one was looked for on the TUNING arms
+# (family seed 0) with `tests/budget_sweep.py whole`, solved exactly as below (loaded machine,
+# 17 December 2026). At 300 simulations every tuning arm passes; worst validation medians of
+# arms 00 to 15: 0.980, 0.933, 0.955, 0.988, 0.955, 0.989, 0.991, 0.975, 0.994, 0.981, 0.980,
+# 0.990, 0.928, 0.973, 0.961, 0.948 (arm 13 by a restart from the design; arm 01 converges at
+# 0.933 with 450). At 200 arms 02 and 04 fall to 0.925 and 0.926. This TEST arm does not hold
+# at 300 (shoulder 0.20, elbow 0.88), so 300 is not enough for every arm and the test keeps
+# the default.
 
 
 @pytest.fixture(scope="module")
@@ -208,3 +222,4 @@ def test_calibrated_parameters_hold_on_throws_not_fitted(whole_arm):
     # (shoulder r^2 0.75 on the calibration throws)
     one_run = _validated(whole_arm, parameter_restarts=0)
     assert min(one_run.values()) < VALIDATION_MEDIAN_R2, one_run
+    print("validation medians:", median, "crippled:", crippled, "no restarts:", one_run)

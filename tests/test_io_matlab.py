@@ -39,6 +39,11 @@ def test_struct_samples_by_channels_in_millivolts(tmp_path):
     back = read_emg(tmp_path / "s.mat")
     assert back.channels == rec.channels and back.rate_hz == 1500.0
     np.testing.assert_allclose(back.data, rec.data, rtol=1e-12)
+    # negative control: the same numbers said to be in volts are read 1000 times larger
+    scipy.io.savemat(
+        tmp_path / "v.mat", {"trial": {"emg": rec.data.T * 1e3, "Fs": 1500, "muscles": names, "units": "V"}}
+    )
+    assert not np.allclose(read_emg(tmp_path / "v.mat").data, rec.data, rtol=1e-12)
 
 
 def test_time_vector_and_no_names(tmp_path):

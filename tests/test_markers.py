@@ -38,6 +38,10 @@ def test_rfrm_for_rfra_picks_the_full_body_set_with_the_arm():
     used, pos = chosen.match(rec)
     assert "RFRA" in used.names and pos.shape[1] == len(full.names)
     assert label_aliases("LFRA") == tuple("L" + a[1:] for a in label_aliases("RFRA"))
+    # negative control: a label that is no alias of RFRA is not taken for it, and is named
+    other = _recording(["Sub:" + ("RFOREARM" if n == "RFRA" else n) for n in full.names])
+    with pytest.raises(InputError, match="not in the file: RFRA"):
+        full.match(other)
 
 
 def test_a_lower_body_file_picks_the_lower_body_set():

@@ -11,7 +11,10 @@ from synergy_addon import cli
 from synergy_addon.errors import SynergyWarning
 
 PIG = SHARED_DATA / "btk_pig_motion" / "PiG_Motion3_FF.c3d"
-needs_pig = pytest.mark.skipif(not PIG.is_file(), reason="../shared/data/btk_pig_motion is not here")
+# a real recording, read in place; tests/test_ik.py checks Davis' hip centres on generated markers
+needs_pig = pytest.mark.skipif(
+    not PIG.is_file(), reason=f"real recording not found: {PIG} (set SYNERGY_SHARED_DATA)"
+)
 
 
 @pytest.fixture
@@ -52,7 +55,8 @@ def test_hip_joint_centre_option_switches_the_rule(tmp_path, capsys, tree):
         )  # deg stored as mm
         # Davis' hip centres (the Plug-in Gait marker set's own rule) follow Vicon's hip flexion ...
         assert _rms_about_mean(hips["davis"][side], vicon) < 5.0, side
-        # ... and the flag switched to the template's centres changes them: they no longer do
+        # ... and (negative control) the flag switched to the template's centres changes them:
+        # they no longer do
         assert _rms_about_mean(hips["template"][side], vicon) > 5.0, side
         assert np.nanmax(np.abs(hips["davis"][side] - hips["template"][side])) > 5.0
 

@@ -106,6 +106,11 @@ def test_curves_match_mujoco():
             mine_active = force_length(np.array([length]))[0] * force_velocity(np.array([vel / 10.0]))[0]
             assert -gain == pytest.approx(mine_active, abs=1e-12)
             assert -bias == pytest.approx(passive_force(np.array([length]))[0], abs=1e-12)
+    # negative control: MuJoCo's curve with another lengthening force (fvmax 1.8) is told apart
+    other = prm.copy()
+    other[8] = 1.8
+    gain = mujoco.mju_muscleGain(1.0, 8.0, lr, 1.0, other)
+    assert -gain != pytest.approx(force_velocity(np.array([0.8]))[0], abs=0.1)
 
 
 def test_activation_dynamics():

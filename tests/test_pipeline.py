@@ -76,6 +76,10 @@ def test_pipeline_end_to_end(solved):
         again = r_squared(stage.q, result.target, result.dofs)
         for d in result.dofs:
             assert stage.r2[d] == pytest.approx(again[d], abs=1e-12)
+    # negative control: the same comparison sees the final stage's q shifted by 0.5 degrees
+    last = result.stages["coefficients"]
+    shifted = r_squared(last.q + np.deg2rad(0.5), result.target, result.dofs)
+    assert any(last.r2[d] != pytest.approx(shifted[d], abs=1e-12) for d in result.dofs)
     print(r2_table(result))
     # progress: fractions in [0, 1], never going back, with the stage names
     fractions = [f for f, _ in calls]
@@ -95,7 +99,8 @@ def test_validation_throws_are_scored_per_stage(solved, tmp_path):
         assert set(per_dof) == set(result.dofs) and all(len(v) == 2 for v in per_dof.values())
     # independent check: simulate throw 2m_3 with the result's parameters and its own recorded C(t)
     from synergy_addon.character.muscles import muscles_for
-    from synergy_addon.pipeline import _Inputs, _Throws
+    from synergy_addon.solve.inputs import Inputs as _Inputs
+    from synergy_addon.solve.throws import Throws as _Throws
 
     c = result.config
     fitted = result.stages["parameters"].muscles
@@ -174,6 +179,15 @@ def test_results_folder(solved, tmp_path):
         "fig11_cross_correlation.png",
     ):
         assert (out / name).is_file(), name
+    # the figures are drawn, not only written: each has ink, and two stages' figures differ
+    from goldens import FAILED_PIXELS_ALLOWED, image_difference, ink, read_png
+
+    figures = {p.name: read_png(p) for p in out.glob("fig*.png")}
+    assert len(figures) >= 6
+    assert min(ink(image) for image in figures.values()) > 0.01  # 0.04 to 0.15 when written
+    assert image_difference(figures["fig07_raw.png"], figures["fig08_parameters.png"]) > FAILED_PIXELS_ALLOWED
+    # negative control: a blank canvas of the same size has none
+    assert ink(np.ones_like(figures["fig07_raw.png"])) == 0.0
     with open(out / "q.csv") as fh:
         rows = list(csv.reader(fh))
     assert rows[0][:2] == ["time_s", "q_d:shoulder_flexion_r (deg)"]
@@ -206,11 +220,12 @@ def test_results_folder(solved, tmp_path):
 
 
 def test_same_seed_same_result_on_one_and_two_threads(monkeypatch):
-    import synergy_addon.character.simulate as simulate
+    from synergy_addon.character.rollouts import default_threads
 
     results = []
     for cores in (1, 2):
-        monkeypatch.setattr(simulate.os, "cpu_count", lambda cores=cores: cores)
+        monkeypatch.setenv("SYNERGY_THREADS", str(cores))
+        assert default_threads() == cores  # the solve below really runs on this many rollout threads
         c = short_config(stages=["raw", "parameters"], parameter_evaluations=60)
         c.trials.validate_stages = ["parameters"]
         results.append(run_pipeline(c))
@@ -316,7 +331,9 @@ def test_a_second_synergy_model_is_solved_beside(tmp_path):
     out = write_results(result, tmp_path / "res")
     data = json.loads((out / "results.json").read_text())
     assert set(data["comparisons"]["3"]["r2"]) == {"parameters", "coefficients"}
-    assert (out / "fig12_cross_correlation_3.png").is_file()
+    from goldens import ink, read_png
+
+    assert ink(read_png(out / "fig12_cross_correlation_3.png")) > 0.01  # drawn, not only written
 
 
 def test_demo_command_replaces_its_previous_result_only(tmp_path, capsys):
@@ -407,6 +424,7 @@ def test_an_arm_never_tuned_on_is_reproduced_and_a_crippled_solve_is_not(referen
     good = solve()
     assert worst(good, "parameters") >= 0.7 and worst(good, "coefficients") >= 0.8, good.r2
     assert good.stage_status["parameters"]["status"] in ("converged", "budget"), good.stage_status
+    # negative control: 10 simulations in stage 2 and one C(t) iteration miss both bounds
     crippled = solve(parameter_evaluations=10, coefficient_iterations=1)
     assert worst(crippled, "parameters") < 0.7 and worst(crippled, "coefficients") < 0.8, crippled.r2
     assert crippled.stage_status["parameters"]["status"] == "budget"

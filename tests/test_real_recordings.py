@@ -9,7 +9,11 @@ from conftest import SHARED_DATA
 from synergy_addon.errors import InputError, SynergyWarning
 
 PIG = SHARED_DATA / "btk_pig_motion" / "PiG_Motion3_FF.c3d"
-needs_pig = pytest.mark.skipif(not PIG.is_file(), reason="../shared/data/btk_pig_motion is not here")
+# real recordings, read in place: these tests compare with other labs' own outputs, which no
+# generated file has; the code they cover is also checked on generated markers (tests/test_ik.py)
+needs_pig = pytest.mark.skipif(
+    not PIG.is_file(), reason=f"real recording not found: {PIG} (set SYNERGY_SHARED_DATA)"
+)
 
 
 def _offset_rms(ours_deg: np.ndarray, ref_deg: np.ndarray) -> tuple[float, float]:
@@ -115,7 +119,7 @@ def test_davis_hip_centres_are_on_vicons_femur_axes():
 ARM26 = SHARED_DATA / "opensim_arm26"
 
 
-@pytest.mark.skipif(not ARM26.is_dir(), reason="../shared/data/opensim_arm26 is not here")
+@pytest.mark.skipif(not ARM26.is_dir(), reason=f"real recording not found: {ARM26} (set SYNERGY_SHARED_DATA)")
 def test_arm26_against_opensim_inverse_kinematics():
     from synergy_addon.io.opensim import read_mot
     from synergy_addon.mocap.reader import read_motion_any

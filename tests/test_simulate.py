@@ -46,6 +46,11 @@ def test_driven_dofs_track_and_truth_reproduces(throw, sim):
     assert min(r2.values()) > 0.999
     # the muscle DoF really move (more than 20 degrees each)
     assert np.all(np.ptp(res.muscle_q, axis=1) > np.deg2rad(20))
+    # negative control: the literature muscles, not the ones that made the throw, miss the bound
+    # (wrist r^2 about -3)
+    other = Simulator(Character(throw.skeleton, throw.initial_muscles), throw.motion)
+    res = other.run(synergies=throw.synergies, coefficients=throw.coefficients, rate_hz=throw.rate_hz)
+    assert min(r_squared(res.muscle_q, res.muscle_target, res.muscle_dofs).values()) < 0.999
 
 
 def test_reduced_equals_full_body(throw, sim):

@@ -256,9 +256,12 @@ def test_throw_command_from_a_solve_folder(solved, tmp_path, side_target):
     back = ThrowCharacter.from_folder(solve)
     _, landing = resimulate(back, plan_of(solved), solved.motion.coefficients)
     np.testing.assert_allclose(landing, solved.landing_point, atol=1e-3)
+    # 40 m is out of reach whatever the search does: the cheapest search of the test below
+    coarse = tmp_path / "coarse.toml"
+    coarse.write_text("[throw]\ngrid = 3\niterations = 3\naim_rounds = 1\nstarts = 1\n")
     far = [
         "throw",
-        str(quick),
+        str(coarse),
         "--from",
         str(solve),
         "--target",

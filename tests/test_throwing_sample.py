@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -113,7 +115,6 @@ def test_committed_sample_equals_a_fresh_generation(fresh):
 
 def test_the_comparison_of_a_generation_catches_a_change(truth):
     """Negative controls of the test above: a changed number, file or seed is caught."""
-    import copy
 
     changed = copy.deepcopy(truth)
     changed["throws"][7]["gain"] *= 1 + 1e-8
@@ -362,28 +363,7 @@ def test_the_demo_beats_the_paper_on_every_dof(demo_run):
     print("demo timings (s):", {k: round(v, 1) for k, v in data["timings_s"].items()})
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_any_seed_reaches_the_target_after_stage_3(seed, request):
-    """The result must not hinge on a lucky seed: r^2 >= 0.95 on every DoF after C(t) for each."""
-    import dataclasses
-    import warnings
-
-    from synergy_addon.errors import SynergyWarning
-    from synergy_addon.pipeline import run_pipeline
-
-    if seed == 0:
-        result = request.getfixturevalue("demo_run")["result"]  # the demo's own solve, seed 0
-        assert result.config.solve.seed == 0
-    else:
-        config = load_config(SAMPLES / "configs" / "throwing.toml")
-        config = dataclasses.replace(
-            config,
-            solve=dataclasses.replace(config.solve, seed=seed, stages=["parameters", "coefficients"]),
-        )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SynergyWarning)
-            result = run_pipeline(config)
+def _assert_reaches_the_target(result, seed: int) -> None:
     r2 = result.r2
     print(f"seed {seed}:", {s: {d: round(v, 4) for d, v in r2[s].items()} for s in r2}, result.timings_s)
     for dof in ("shoulder_flexion_r", "elbow_flexion_r", "wrist_flexion_r"):
@@ -398,3 +378,80 @@ def test_any_seed_reaches_the_target_after_stage_3(seed, request):
         near = np.abs(lags) <= 0.15
         assert syn["zero_lag_r"] > 0.6
         assert abs(lags[near][np.argmax(r[near])]) <= 0.1
+
+
+def _throwing_solve(seed: int, stages: list[str], **synergies):
+    """samples/configs/throwing.toml solved with solver seed ``seed`` and the given stages."""
+    import warnings
+
+    from synergy_addon.errors import SynergyWarning
+    from synergy_addon.pipeline import run_pipeline
+
+    config = load_config(SAMPLES / "configs" / "throwing.toml")
+    config = dataclasses.replace(
+        config,
+        solve=dataclasses.replace(config.solve, seed=seed, stages=stages),
+        synergies=dataclasses.replace(config.synergies, **synergies),
+        trials=dataclasses.replace(config.trials, validate_stages=[]),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynergyWarning)
+        return run_pipeline(config)
+
+
+def _same_synergies(a, b) -> bool:
+    """The same setup and W, C(t) and VAF bit for bit: everything downstream of the extraction
+    (stages 2 and 3) is then the same, whatever the seed and the stages asked for."""
+
+    def setup(config):
+        return dataclasses.replace(
+            config,
+            solve=dataclasses.replace(config.solve, seed=0, stages=[]),
+            trials=dataclasses.replace(config.trials, validate_stages=[]),
+            output=dataclasses.replace(config.output, dir=None, plots=True, overwrite=False),
+        )
+
+    same_setup = setup(a.config) == setup(b.config)
+    return bool(
+        same_setup and np.array_equal(a.W, b.W) and np.array_equal(a.C_all, b.C_all) and a.vaf == b.vaf
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_any_seed_reaches_the_target_after_stage_3(seed, demo_run):
+    """The result must not hinge on a lucky seed: r^2 >= 0.95 on every DoF after C(t) for each.
+
+    The seed draws only the random NMF restarts (the first restart starts
+    from NNDSVDa, the Sobol design of stage 2 is unscrambled). A seed whose
+    extraction (a raw-stage run, a few seconds) gives the demo's W and C(t)
+    bit for bit has the demo's stages 2 and 3 (seed 0), which are checked;
+    a seed that changes the synergies is solved in full here.
+    """
+    demo = demo_run["result"]  # the demo's own solve, seed 0
+    assert demo.config.solve.seed == 0
+    result = demo
+    if seed != 0:
+        extracted = _throwing_solve(seed, ["raw"])
+        assert extracted.config.solve.seed == seed
+        if not _same_synergies(extracted, demo):
+            result = _throwing_solve(seed, ["parameters", "coefficients"])
+    _assert_reaches_the_target(result, seed)
+
+
+@pytest.mark.slow
+def test_the_seed_comparison_tells_another_extraction_apart(demo_run):
+    # negative controls of the comparison above (the solve would then run in full): fewer NMF
+    # iterations give other synergies, a last-bit change of C(t) is seen, and so is a setting
+    # stage 2 reads, while the seed alone is not
+    demo = demo_run["result"]
+    assert not _same_synergies(_throwing_solve(0, ["raw"], max_iterations=3), demo)
+    changed = copy.copy(demo)
+    changed.C_all = demo.C_all * (1 + 1e-15)
+    assert not _same_synergies(changed, demo)
+    changed = copy.copy(demo)
+    for solve, same in (({"parameter_evaluations": 10}, False), ({"seed": 5}, True)):
+        changed.config = dataclasses.replace(
+            demo.config, solve=dataclasses.replace(demo.config.solve, **solve)
+        )
+        assert _same_synergies(changed, demo) is same, solve
