@@ -1,4 +1,5 @@
-"""House rules: the solver never imports bpy; the manifest is complete."""
+"""House rules: the solver never imports bpy; the manifest is complete; functions and modules
+stay short; every test file has a negative control."""
 
 from __future__ import annotations
 
@@ -92,3 +93,64 @@ def test_cli_help_lists_every_command_with_its_help(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["nonsense"])
     assert exc.value.code == 2 and "invalid choice: 'nonsense'" in capsys.readouterr().err
+
+
+# The house's sizes (issue "One house"): no function over 80 lines, no module over
+# about 500, and every test file with a marked negative control for its main claim.
+MAX_FUNCTION_LINES = 80
+MAX_MODULE_LINES = 500
+CODE = ("synergy_addon", "operators", "panels", "samples", "benchmarks", "tools", "tests")
+
+
+def _python_files() -> list:
+    return sorted(p for folder in CODE for p in (REPO / folder).rglob("*.py"))
+
+
+def long_functions(paths, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """``file:line name (n lines)`` of each function or method longer than ``limit`` lines."""
+    found = []
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > limit:
+                    found.append(f"{path.name}:{node.lineno} {node.name} ({n} lines)")
+    return found
+
+
+def long_modules(paths, limit: int = MAX_MODULE_LINES) -> list[str]:
+    """``file (n lines)`` of each file longer than ``limit`` lines."""
+    found = []
+    for path in paths:
+        n = len(path.read_text().splitlines())
+        if n > limit:
+            found.append(f"{path.name} ({n} lines)")
+    return found
+
+
+def unmarked_test_files(paths) -> list[str]:
+    """The test files whose text never says ``negative control``."""
+    return [p.name for p in paths if "negative control" not in p.read_text().lower()]
+
+
+def test_no_function_over_80_lines_and_no_module_over_500(tmp_path):
+    files = _python_files()
+    assert len(files) > 150  # the scan sees the tree
+    assert not long_functions(files)
+    assert not long_modules(files)
+    # negative control: an 81-line function in a 501-line module is found, and only over the limits
+    long = tmp_path / "long.py"
+    long.write_text("def f():\n" + "    x = 1\n" * 79 + "    return x\n" + "\n" * 420)
+    assert long_functions([long]) == ["long.py:1 f (81 lines)"]
+    assert long_functions([long], limit=81) == []
+    assert long_modules([long]) == ["long.py (501 lines)"]
+    assert long_modules([long], limit=501) == []
+
+
+def test_every_test_file_has_a_marked_negative_control(tmp_path):
+    unmarked = unmarked_test_files(sorted((REPO / "tests").glob("test_*.py")))
+    assert not unmarked, f"test files without a '# negative control:' for their main claim: {unmarked}"
+    # negative control: a test file without one is named
+    bare = tmp_path / "test_bare.py"
+    bare.write_text("def test_x():\n    assert 1 + 1 == 2\n")
+    assert unmarked_test_files([bare]) == ["test_bare.py"]
