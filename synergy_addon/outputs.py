@@ -50,6 +50,7 @@ from .outputs_files import (
     _remove,
     _temp_name,
     clean_stale,
+    replace_folder,
     write_bytes_atomic,
     write_text_atomic,
 )
@@ -332,7 +333,7 @@ class OutputFolder:
         new = sorted(p.name for p in self.tmp.iterdir() if p.name != MANIFEST)
         if not self.path.exists():
             (self.tmp / MANIFEST).write_text(_manifest(new, self.command), encoding="utf-8")
-            os.replace(self.tmp, self.path)
+            replace_folder(self.tmp, self.path, _temp_name(self.path, _OLD))
             return
         ours = written_here(self.path)
         present = {p.name for p in self.path.iterdir()} - {MANIFEST}
@@ -347,15 +348,7 @@ class OutputFolder:
         if not foreign:
             # only earlier outputs: the new folder replaces the old one in two renames
             (self.tmp / MANIFEST).write_text(_manifest(new, self.command), encoding="utf-8")
-            old = _temp_name(self.path, _OLD)
-            _live.add(old)
-            os.replace(self.path, old)
-            try:
-                os.replace(self.tmp, self.path)
-            except OSError:
-                os.replace(old, self.path)
-                raise
-            _remove(old)
+            replace_folder(self.tmp, self.path, _temp_name(self.path, _OLD))
             return
         # other files live here: move ours in one by one and drop our stale ones, touching nothing else
         for name in new:

@@ -117,6 +117,30 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def replace_folder(tmp: str | os.PathLike, final: str | os.PathLike, old: str | os.PathLike) -> None:
+    """Put the complete folder ``tmp`` at ``final``, never half a folder.
+
+    An existing ``final`` is first renamed to ``old`` (a sibling), then ``tmp`` renamed into
+    place and ``old`` removed: two renames. If the second fails, ``old`` is put back and the
+    error raised (the caller names it); if even that fails, the earlier folder stays whole
+    at ``old``. The one folder swap of the output folders and the
+    batch's session folders.
+    """
+    tmp, final, old = Path(tmp), Path(final), Path(old)
+    if not final.exists():
+        os.replace(tmp, final)
+        return
+    _live.add(old)
+    os.replace(final, old)
+    try:
+        os.replace(tmp, final)
+    except OSError:
+        _live.discard(old)  # it holds the earlier results: never removed as a temporary at exit
+        os.replace(old, final)
+        raise
+    _remove(old)
+
+
 def clean_stale(folder: str | os.PathLike) -> list[Path]:
     """Remove the temporaries in ``folder`` left by processes that no longer run; returns them."""
     folder = Path(folder)

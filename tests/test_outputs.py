@@ -248,3 +248,44 @@ def test_results_of_an_earlier_version_count_as_ours(tmp_path):
     (other / "q.csv").write_text("theirs")
     with pytest.raises(OutputError, match="'q.csv', which this tool did not write"):
         _write(other, {"q.csv": "new"}, existing="replace")
+
+
+def test_replace_folder_swaps_whole_folders_and_puts_the_old_one_back_on_failure(tmp_path, monkeypatch):
+    from synergy_addon import outputs_files
+
+    final, old = tmp_path / "out", tmp_path / ".out.old"
+    for name, text in (("new", "2"), ("out", "1")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "a.txt").write_text(text)
+    outputs_files.replace_folder(tmp_path / "new", final, old)
+    assert (final / "a.txt").read_text() == "2" and not old.exists() and not (tmp_path / "new").exists()
+    # the second rename fails: the old folder is back where it was, whole
+    (tmp_path / "newer").mkdir()
+    (tmp_path / "newer" / "a.txt").write_text("3")
+    real, calls = os.replace, []
+
+    def failing(src, dst):
+        calls.append(src)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        real(src, dst)
+
+    monkeypatch.setattr(outputs_files.os, "replace", failing)
+    with pytest.raises(OSError):
+        outputs_files.replace_folder(tmp_path / "newer", final, old)
+    assert (final / "a.txt").read_text() == "2" and not old.exists()
+    # negative control: when the put-back fails too, the destination is gone (the check above
+    # would fail), yet the earlier results are kept whole beside it, not deleted
+    calls.clear()
+
+    def failing_twice(src, dst):
+        calls.append(src)
+        if len(calls) >= 2:
+            raise OSError(28, "No space left on device")
+        real(src, dst)
+
+    monkeypatch.setattr(outputs_files.os, "replace", failing_twice)
+    with pytest.raises(OSError):
+        outputs_files.replace_folder(tmp_path / "newer", final, old)
+    assert not final.exists() and (old / "a.txt").read_text() == "2"
+    assert old not in outputs_files._live  # not a temporary: the exit clean-up leaves it

@@ -48,6 +48,7 @@ from typing import Any
 from ..config import SolveConfig
 from ..errors import SynergyError
 from ..logs import get_logger
+from ..outputs_files import replace_folder
 
 RECORD_FILE = "batch_session.json"
 RECORD_FORMAT = "synergy-control/batch-session"
@@ -212,17 +213,7 @@ def _remove_stale(spec: SessionSpec) -> None:
 
 def _move_into_place(tmp: Path, final: Path) -> None:
     """Replace ``final`` by the complete folder ``tmp`` (two renames; never half a folder)."""
-    if final.exists():
-        old = final.with_name(f".{final.name}.partial-old-{os.getpid()}")
-        final.rename(old)
-        try:
-            tmp.rename(final)
-        except OSError:
-            old.rename(final)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(final)
+    replace_folder(tmp, final, final.with_name(f".{final.name}.partial-old-{os.getpid()}"))
 
 
 def _solve(spec: SessionSpec, t0: float, where: dict[str, Any]) -> dict[str, Any]:

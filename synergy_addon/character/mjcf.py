@@ -41,7 +41,6 @@ Public API:
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
@@ -452,11 +451,10 @@ def write_mjcf(
 ) -> Path:
     """Write the model (with its drive gains) as an MJCF file that plain MuJoCo loads."""
     _, xml = build_model(skeleton, muscles, timestep=timestep, drive_frequency=drive_frequency)
+    from ..outputs_files import write_text_atomic
+
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(xml)
-    os.replace(tmp, path)
+    write_text_atomic(path, xml)
     return path
 
 

@@ -13,8 +13,8 @@ Units: seconds, radians, metres.
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -97,17 +97,18 @@ class SimulationResult:
         """CSV of the controls (time_s, then one column per actuator), for replaying the MJCF."""
         path = Path(path)
         header = ",".join(["time_s", *self.actuator_names])
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            np.savetxt(
-                fh,
-                np.column_stack([self.time_s, self.controls]),
-                delimiter=",",
-                header=header,
-                comments="",
-                fmt="%.12g",
-            )
-        os.replace(tmp, path)
+        from ..outputs_files import write_text_atomic
+
+        text = io.StringIO()
+        np.savetxt(
+            text,
+            np.column_stack([self.time_s, self.controls]),
+            delimiter=",",
+            header=header,
+            comments="",
+            fmt="%.12g",
+        )
+        write_text_atomic(path, text.getvalue())
         return path
 
 

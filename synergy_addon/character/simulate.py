@@ -49,7 +49,6 @@ import contextvars
 import copy
 import logging
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -247,11 +246,10 @@ class Simulator:
 
     def write_mjcf(self, path: str | os.PathLike) -> Path:
         """Write :meth:`mjcf_text` atomically."""
+        from ..outputs_files import write_text_atomic
+
         path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(self.mjcf_text())
-        os.replace(tmp, path)
+        write_text_atomic(path, self.mjcf_text())
         return path
 
     # ---- running --------------------------------------------------------------------------
