@@ -80,9 +80,9 @@ def release() -> None:
     tree = _tree()
     level, handlers, propagate = _saved
     tree.setLevel(level)
-    tree.removeHandler(_handler)
-    for h in handlers:
+    for h in handlers:  # the saved ones back first, then ours off: no record falls between
         tree.addHandler(h)
+    tree.removeHandler(_handler)
     tree.propagate = propagate
     _saved = None
 

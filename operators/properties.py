@@ -58,8 +58,16 @@ def _defaults():
 SOLVER, SUBJECT, SYNERGIES, PROCESSING = _defaults()
 
 # The Recording panel's "Hip joint centre": Blender identifiers are the names of the config's
-# HipJointCentre members (``HipJointCentre[identifier]``), the solve's [motion] hip_joint_centre.
+# HipJointCentre members (``HipJointCentre[identifier]``), the solve's [motion] hip_joint_centre;
+# AS_CONFIG (the default) leaves the config file's rule as it is, so a scene saved before the
+# setting existed, or a config edited after it was chosen, keeps the file's rule.
+AS_CONFIG = "AS_CONFIG"
 HIP_JOINT_CENTRE_ITEMS = [
+    (
+        AS_CONFIG,
+        "As the config",
+        "The config file's [motion] hip_joint_centre (Marker set without a config file)",
+    ),
     ("MARKER_SET", "Marker set", "As the marker set says (Plug-in Gait's: Davis; otherwise the template's)"),
     ("DAVIS", "Davis", "Plug-in Gait's regression from the pelvis markers LASI, RASI, LPSI, RPSI"),
     ("TEMPLATE", "Template", "The marker set's hip centres, fitted like the other markers"),
@@ -224,7 +232,6 @@ def _config_path_update(self, context) -> None:
         return
     self.height_m = config.subject.height_m
     self.mass_kg = config.subject.mass_kg
-    self.hip_joint_centre = config.motion.hip_joint_centre.name
 
 
 def _mesh_poll(self, obj) -> bool:
@@ -246,7 +253,7 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     hip_joint_centre: EnumProperty(
         name="Hip joint centre",
         items=HIP_JOINT_CENTRE_ITEMS,
-        default="MARKER_SET",
+        default=AS_CONFIG,
         description="Where the hip joint centres of a marker recording (C3D, TRC) go in its inverse "
         "kinematics: the solve's [motion] hip_joint_centre",
     )

@@ -268,6 +268,21 @@ def build_marker_empties(context, markers, name: str):
     return parent
 
 
+def _solve_hip_rule(s) -> str:
+    """The hip joint centre rule a solve of this scene uses, as a HipJointCentre spelling."""
+    from ..synergy_addon.config import load_config
+    from .properties import AS_CONFIG
+
+    if s.hip_joint_centre != AS_CONFIG:
+        return s.hip_joint_centre.lower()  # the HipJointCentre member's spelling
+    if s.config_path:
+        try:
+            return str(load_config(bpy.path.abspath(s.config_path)).motion.hip_joint_centre)
+        except (SynergyError, OSError):
+            pass  # the solve will say what is wrong with the file
+    return "marker_set"
+
+
 def marker_fit_plan(markers, height_m: float, mass_kg: float, rule: str) -> list[tuple[str, str]]:
     """What the solve's inverse kinematics will do with ``markers``: (report level, sentence) pairs (no bpy).
 
@@ -345,7 +360,7 @@ class SYNERGY_OT_import_markers(IdleOperator, bpy.types.Operator, ImportHelper):
             f"{len(markers.labels)} markers, {markers.n_frames} frames at {markers.rate_hz:g} Hz under '{parent.name}'",
         )
         s = context.scene.synergy
-        rule = s.hip_joint_centre.lower()  # the HipJointCentre member's spelling
+        rule = _solve_hip_rule(s)
         for level, sentence in marker_fit_plan(markers, s.height_m, s.mass_kg, rule):
             self.report({level}, sentence)
         return {"FINISHED"}

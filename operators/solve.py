@@ -37,10 +37,12 @@ RESULTS_STORED = (lambda context: store.has(context.scene, RESULTS), NO_RESULTS)
 def config_from_scene(scene):
     """The :class:`SolveConfig` of this scene: the config file if one is set, else the panels.
 
-    With a config file, the panels' subject, hip joint centre rule, stages and seed
-    override it (so what is shown is what runs); everything else comes from the file.
+    With a config file, the panels' subject, stages and seed override it (so what is shown
+    is what runs), and the hip joint centre rule unless it is "As the config"; everything
+    else comes from the file.
     """
     from ..synergy_addon.config import STAGES, HipJointCentre, default_config, load_config
+    from .properties import AS_CONFIG
 
     s = scene.synergy
     if s.config_path:
@@ -80,8 +82,9 @@ def config_from_scene(scene):
         config.subject.height_m = float(round(s.height_m, 4))
     if abs(s.mass_kg - config.subject.mass_kg) > 1e-4:
         config.subject.mass_kg = float(round(s.mass_kg, 3))
-    # the Recording panel's rule (a chosen config file's is copied there when it is chosen)
-    config.motion.hip_joint_centre = HipJointCentre[s.hip_joint_centre]
+    # the Recording panel's rule, unless it says to keep the config file's
+    if s.hip_joint_centre != AS_CONFIG:
+        config.motion.hip_joint_centre = HipJointCentre[s.hip_joint_centre]
     n_muscles = len(config.emg.muscles)
     if n_muscles and config.synergies.n > n_muscles:
         raise InputError(

@@ -12,4 +12,4 @@ Nothing in this package imports ``bpy``: it runs from the command line
 Units are SI everywhere: seconds, radians, metres, newtons, volts.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

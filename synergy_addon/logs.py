@@ -105,9 +105,11 @@ def set_level(level: LogLevel | str | int, *, handler: logging.Handler | None = 
     root = logging.getLogger(ROOT)
     root.setLevel(number)
     if handler is not None:
-        for old in list(root.handlers):  # removeHandler/addHandler take logging's lock
+        # the new one first, then the others off (addHandler/removeHandler take logging's lock):
+        # a record logged meanwhile reaches one of them, never none
+        root.addHandler(handler)  # once: addHandler skips a handler already there
+        for old in list(root.handlers):
             if old is not handler:
                 root.removeHandler(old)
-        root.addHandler(handler)  # once: addHandler skips a handler already there
         root.propagate = False
     return number

@@ -122,8 +122,9 @@ def replace_folder(tmp: str | os.PathLike, final: str | os.PathLike, old: str | 
 
     An existing ``final`` is first renamed to ``old`` (a sibling), then ``tmp`` renamed into
     place and ``old`` removed: two renames. If the second fails, ``old`` is put back and the
-    error raised (the caller names it); if even that fails, the earlier folder stays whole
-    at ``old``. The one folder swap of the output folders and the
+    error raised (the caller names it); if even that fails, the earlier folder is kept whole
+    as ``<final>.previous-<pid>`` (a name no clean-up removes) and an :class:`OutputError`
+    says so. The one folder swap of the output folders and the
     batch's session folders.
     """
     tmp, final, old = Path(tmp), Path(final), Path(old)
@@ -134,9 +135,21 @@ def replace_folder(tmp: str | os.PathLike, final: str | os.PathLike, old: str | 
     os.replace(final, old)
     try:
         os.replace(tmp, final)
-    except OSError:
+    except OSError as exc:
         _live.discard(old)  # it holds the earlier results: never removed as a temporary at exit
-        os.replace(old, final)
+        try:
+            os.replace(old, final)
+        except OSError:
+            # under a name no stale-file clean-up matches, and said where
+            kept = final.with_name(f"{final.name}.previous-{os.getpid()}")
+            with contextlib.suppress(OSError):
+                os.replace(old, kept)
+                old = kept
+            raise OutputError(
+                f"the new results could not be moved into place ({exc.strerror or exc}) and the earlier "
+                f"ones could not be put back: they are kept whole in {old}; move them back by hand",
+                path=final,
+            ) from None
         raise
     _remove(old)
 

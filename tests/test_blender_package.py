@@ -16,6 +16,7 @@ import fcntl
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -45,12 +46,18 @@ def linux_zip(tmp_path_factory):
         fcntl.flock(lock, fcntl.LOCK_EX)
         zips = sorted(out.glob("synergy_control-*-linux_x64.zip"))
         if not zips:
-            out.mkdir(exist_ok=True)
+            # built beside, moved into place only when the build succeeded: a failed or killed
+            # build never leaves a zip that the other file's tests would take for a good one
+            building = shared / f"linux_zip.building-{os.getpid()}"
+            shutil.rmtree(building, ignore_errors=True)
+            building.mkdir()
             command = [sys.executable, str(REPO / "tools" / "build_extension.py"), "--platforms", "linux-x64"]
             proc = subprocess.run(
-                [*command, "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=400
+                [*command, "--out", str(building)], cwd=REPO, capture_output=True, text=True, timeout=400
             )
             assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+            shutil.rmtree(out, ignore_errors=True)
+            os.replace(building, out)
             zips = sorted(out.glob("synergy_control-*-linux_x64.zip"))
     assert len(zips) == 1, zips
     return zips[0]

@@ -18,7 +18,7 @@ from conftest import ARM_LIFTING_C3D, SHARED_DATA, needs_arm_lifting
 
 from synergy_addon.config import HIP_JOINT_CENTRES, HipJointCentre, dump_config, loads_config
 from synergy_addon.errors import ConfigError, SynergyWarning
-from synergy_addon.mocap.pelvis import HIP_JOINT_CENTRES as RULES
+from synergy_addon.mocap.pelvis import HIP_CENTRE_RULES as RULES
 
 PIG = SHARED_DATA / "btk_pig_motion" / "PiG_Motion3_FF.c3d"
 needs_pig = pytest.mark.skipif(not PIG.is_file(), reason=f"the Plug-in Gait recording is not at {PIG}")
@@ -126,9 +126,13 @@ arm, pig = read_markers({str(ARM_LIFTING_C3D)!r}), read_markers({str(PIG)!r})
 RESULT["arm"] = marker_fit_plan(arm, s.height_m, s.mass_kg, "marker_set")
 RESULT["arm_davis"] = marker_fit_plan(arm, s.height_m, s.mass_kg, "davis")
 RESULT["pig"] = marker_fit_plan(pig, s.height_m, s.mass_kg, "marker_set")
+from synergy_control.operators.recording_motion import _solve_hip_rule
+from synergy_control.operators.solve import config_from_scene
 RESULT["default"] = s.hip_joint_centre
 s.config_path = {str(config)!r}
-RESULT["copied"] = s.hip_joint_centre
+RESULT["kept"] = [s.hip_joint_centre, _solve_hip_rule(s), str(config_from_scene(bpy.context.scene).motion.hip_joint_centre)]
+s.hip_joint_centre = "DAVIS"
+RESULT["chosen"] = [_solve_hip_rule(s), str(config_from_scene(bpy.context.scene).motion.hip_joint_centre)]
 """,
         tmp_path,
     )
@@ -145,4 +149,6 @@ RESULT["copied"] = s.hip_joint_centre
     # Davis asked for on a file without pelvis markers: a warning naming them
     warned = [t for level, t in r["arm_davis"] if level == "WARNING"]
     assert len(warned) == 1 and "LASI" in warned[0]
-    assert r["default"] == "MARKER_SET" and r["copied"] == "TEMPLATE"
+    # "As the config" (the default) keeps the chosen file's rule; a rule picked in the panel wins
+    assert r["default"] == "AS_CONFIG" and r["kept"] == ["AS_CONFIG", "template", "template"], r["kept"]
+    assert r["chosen"] == ["davis", "davis"]  # negative control: the panel's choice does change the solve's

@@ -18,7 +18,7 @@ def blender_imports(paths) -> list[str]:
     """``file:line imports name`` for each absolute import of a Blender module in ``paths``."""
     offenders = []
     for path in paths:
-        tree = ast.parse(path.read_text(), filename=str(path))
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
             names = []
             if isinstance(node, ast.Import):
@@ -70,7 +70,7 @@ def manifest_problems(manifest: dict) -> list[str]:
 
 
 def test_manifest_declares_what_blender_needs():
-    manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text())
+    manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text(encoding="utf-8"))
     assert manifest_problems(manifest) == []
     # negative control: a manifest that ships the tests and has no licence is refused
     broken = {**manifest, "license": [], "build": {"paths_exclude_pattern": ["/tools/"]}}
@@ -110,7 +110,7 @@ def long_functions(paths, limit: int = MAX_FUNCTION_LINES) -> list[str]:
     """``file:line name (n lines)`` of each function or method longer than ``limit`` lines."""
     found = []
     for path in paths:
-        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 n = node.end_lineno - node.lineno + 1
                 if n > limit:
@@ -122,7 +122,7 @@ def long_modules(paths, limit: int = MAX_MODULE_LINES) -> list[str]:
     """``file (n lines)`` of each file longer than ``limit`` lines."""
     found = []
     for path in paths:
-        n = len(path.read_text().splitlines())
+        n = len(path.read_text(encoding="utf-8").splitlines())
         if n > limit:
             found.append(f"{path.name} ({n} lines)")
     return found
@@ -130,7 +130,7 @@ def long_modules(paths, limit: int = MAX_MODULE_LINES) -> list[str]:
 
 def unmarked_test_files(paths) -> list[str]:
     """The test files whose text never says ``negative control``."""
-    return [p.name for p in paths if "negative control" not in p.read_text().lower()]
+    return [p.name for p in paths if "negative control" not in p.read_text(encoding="utf-8").lower()]
 
 
 def test_no_function_over_80_lines_and_no_module_over_500(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -274,18 +275,28 @@ def test_replace_folder_swaps_whole_folders_and_puts_the_old_one_back_on_failure
     with pytest.raises(OSError):
         outputs_files.replace_folder(tmp_path / "newer", final, old)
     assert (final / "a.txt").read_text() == "2" and not old.exists()
-    # negative control: when the put-back fails too, the destination is gone (the check above
-    # would fail), yet the earlier results are kept whole beside it, not deleted
+    # when the put-back fails too, the earlier results are kept whole under a name that no
+    # stale-file clean-up removes, and the error says where
     calls.clear()
 
     def failing_twice(src, dst):
         calls.append(src)
-        if len(calls) >= 2:
+        if len(calls) in (2, 3):
             raise OSError(28, "No space left on device")
         real(src, dst)
 
     monkeypatch.setattr(outputs_files.os, "replace", failing_twice)
-    with pytest.raises(OSError):
+    with pytest.raises(OutputError, match="kept whole in") as err:
         outputs_files.replace_folder(tmp_path / "newer", final, old)
-    assert not final.exists() and (old / "a.txt").read_text() == "2"
-    assert old not in outputs_files._live  # not a temporary: the exit clean-up leaves it
+    monkeypatch.setattr(outputs_files.os, "replace", real)
+    kept = tmp_path / f"out.previous-{os.getpid()}"
+    assert str(kept) in str(err.value) and (kept / "a.txt").read_text() == "2"
+    outputs_files.clean_stale(tmp_path)
+    assert kept.is_dir() and kept not in outputs_files._live
+    # negative control: a temporary of a dead run, named as the swap names its old folder, is removed
+    stale = outputs_files._temp_name(final, outputs_files._OLD)
+    stale.mkdir()
+    dead = stale.with_name(re.sub(r"-\d+-", "-999999999-", stale.name))
+    stale.rename(dead)
+    outputs_files.clean_stale(tmp_path)
+    assert not dead.exists()

@@ -231,7 +231,7 @@ def write_sample(dest: Path, throws: int = SAMPLE_THROWS, source: Path | None = 
         encoding="utf-8",
     )
     for path in dest.iterdir():
-        path.chmod(0o644)  # the atomic writers create private files; these are shipped
+        path.chmod(0o644)  # shipped: readable by everyone, whatever wrote them
     return sorted(dest.iterdir())
 
 

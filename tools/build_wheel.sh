@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build the wheel of the solver package (synergy_addon, its data files and the
 # `synergy` command; not the Blender extension around it) into dist/:
-#   tools/build_wheel.sh                 # dist/synergy_control-0.1.0-py3-none-any.whl
+#   tools/build_wheel.sh                 # dist/synergy_control-0.2.0-py3-none-any.whl
 #   tools/build_wheel.sh OUT_DIR         # another folder
 # Install it with `pip install dist/synergy_control-*.whl` (add [plots], [batch]
 # or [parquet] for the extras). With the development environment (.venv, which

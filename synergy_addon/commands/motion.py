@@ -25,7 +25,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..logs import get_logger
-from ..mocap.pelvis import HIP_JOINT_CENTRES
+from ..mocap.pelvis import HIP_CENTRE_RULES
 from ..outputs import add_to_folder, reserve
 
 log = get_logger(__name__)
@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--hip-joint-centre",
-        choices=HIP_JOINT_CENTRES,
+        choices=HIP_CENTRE_RULES,
         help="calibration: davis places the hip centres from the pelvis markers (LASI, RASI, LPSI, RPSI) by "
         "Plug-in Gait's regression and holds them; template fits the template's (default: the marker "
         "set's [model] hip_joint_centre, else template)",

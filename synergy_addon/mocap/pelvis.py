@@ -22,7 +22,7 @@ forward towards the mid-ASIS point from the mid-PSIS point, Z up). With
   calibration (the other segments and markers are fitted as usual).
 
 :func:`hip_centre_rule` is the calibration's choice between the rules
-(:data:`HIP_JOINT_CENTRES`): the one asked for, else the marker set's, else
+(:data:`HIP_CENTRE_RULES`): the one asked for, else the marker set's, else
 "template" (the template's hip centres, fitted like the rest).
 
 The leg length (Plug-in Gait's ASIS to medial malleolus, measured on the
@@ -44,7 +44,7 @@ from ..logs import get_logger
 log = get_logger(__name__)
 
 # the rules placing the hip joint centres: Plug-in Gait's regression, or the template's, fitted
-HIP_JOINT_CENTRES = ("davis", "template")
+HIP_CENTRE_RULES = ("davis", "template")
 PELVIS_MARKERS = ("LASI", "RASI", "LPSI", "RPSI")
 _THETA, _BETA = 0.500000178813934, 0.314000427722931  # rad, Plug-in Gait's values
 MARKER_RADIUS_M = 0.007
@@ -148,7 +148,7 @@ def hip_centre_rule(model, used_set, pos, hip_joint_centre, offset_stiffness, sc
     hjc = hip_joint_centre or used_set.model.get("hip_joint_centre", "template")
     k_off = np.full(len(used_set.markers), float(offset_stiffness))
     lo, hi = np.full(len(model.bodies), scale_bounds[0]), np.full(len(model.bodies), scale_bounds[1])
-    if hjc not in HIP_JOINT_CENTRES:
+    if hjc not in HIP_CENTRE_RULES:
         raise InputError(f"hip_joint_centre '{hjc}' must be 'davis' or 'template'", field="hip_joint_centre")
     why = (
         "given" if hip_joint_centre is not None else "the [model] table of marker set " + repr(used_set.name)
