@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from test_cli import small_csv  # noqa: F401  (the fixture: two seconds of the sample's EMG)
 
 from synergy_addon import cli, logs
 from synergy_addon.errors import SynergyWarning
@@ -129,16 +130,7 @@ def test_verbose_motion_says_its_steps_on_stderr(small_c3d, tmp_path):
     assert (tmp_path / "v" / "small.mot").read_bytes() == (tmp_path / "p" / "small.mot").read_bytes()
 
 
-@pytest.fixture
-def small_csv(tmp_path) -> Path:
-    """Two seconds of the throwing sample's EMG (six channels at 1 kHz; two hold noise only)."""
-    lines = (SAMPLES / "throwing_emg.csv").read_text().splitlines()[:2001]
-    path = tmp_path / "emg.csv"
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def test_quiet_hides_warnings_and_debug_shows_the_nmf_restarts(small_csv, tmp_path, capsys, tree):
+def test_quiet_hides_warnings_and_debug_shows_the_nmf_restarts(small_csv, tmp_path, capsys, tree):  # noqa: F811
     err, docs = {}, {}
     for name, flags in (("plain", []), ("q", ["-q"]), ("v", ["-v"]), ("vv", ["-vv"])):
         out = tmp_path / name
