@@ -107,8 +107,14 @@ mod = sys.modules.get("bl_ext.user_default.synergy_control")
 out = {{"install": list(r), "enabled": "bl_ext.user_default.synergy_control" in bpy.context.preferences.addons,
        "file": mod.__file__ if mod else None}}
 out["import"] = list(bpy.ops.synergy.import_emg(filepath={str(C3D)!r}))
+prefs = bpy.context.preferences.addons["bl_ext.user_default.synergy_control"].preferences
+out["log_level"] = prefs.log_level
+sys.stderr.write("@@steps on\\n")
+sys.stderr.flush()
+prefs.log_level = "info"
 bpy.context.scene.synergy.n_synergies = 2
 out["extract"] = list(bpy.ops.synergy.extract())
+sys.stderr.flush()
 ops_module = sys.modules[bpy.types.SYNERGY_OT_extract.__module__].__file__
 out["operator_file"] = ops_module
 site = os.path.join(bpy.utils.user_resource("EXTENSIONS"), ".local", "lib", "python3.11", "site-packages")
@@ -131,6 +137,13 @@ os._exit(0)
     assert out["file"].startswith(installed) and out["operator_file"].startswith(installed)
     assert out["import"] == ["FINISHED"] and out["extract"] == ["FINISHED"]
     assert "scipy" in out["site"] and "mujoco" in out["site"]
+    # the installed extension's Log level reaches the solver's modules (bl_ext....synergy_addon.*):
+    # at Steps the extraction says its N on the console
+    assert out["log_level"] == "warning"
+    before, _, after = proc.stderr.partition("@@steps on")
+    assert "Synergy INFO: N = 2 chosen" in after, proc.stderr[-3000:]
+    # negative control: at the default (Warnings) the EMG import logged no step
+    assert "Synergy INFO" not in before, before[-3000:]
 
 
 def test_macos_zip_takes_wheels_for_macos_12():
