@@ -155,8 +155,21 @@ def loads_config(text: str, base_dir: str | Path = ".", source: str | Path | Non
         raise ConfigError("'processing' must be a table ([processing])", path=source, field="processing")
     config.processing = check_processing(processing, source)
     config.muscles = check_muscles(raw.get("muscles", {}), source)
+    config.throw = _throw_table(raw, source)
     check_values(config, source)
     return config
+
+
+def _throw_table(raw: dict, source) -> dict:
+    """The ``[throw]`` table, checked now so a solve refuses a misspelling before any work."""
+    table = raw.get("throw", {})
+    if not isinstance(table, dict):
+        raise ConfigError("'throw' must be a table ([throw])", path=source, field="throw")
+    if table:
+        from .throw.settings import throw_settings  # the throw package only for a config that has one
+
+        throw_settings(table, source)
+    return dict(table)
 
 
 def _read_section(name: str, cls, table: dict, base: Path, source):

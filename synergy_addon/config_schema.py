@@ -243,6 +243,9 @@ class SolveConfig:
     trials: TrialsConfig = field(default_factory=TrialsConfig)
     solve: SolverConfig = field(default_factory=SolverConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
+    # [throw]: the ball and the search of the throw command (synergy_addon.throw.settings), checked
+    # when the config is read and written back with the solve's config.toml
+    throw: dict[str, Any] = field(default_factory=dict)
     source: Path | None = field(default=None, compare=False)
 
 

@@ -94,14 +94,17 @@ def dump_config(config: SolveConfig, relative_to: str | Path | None = None) -> s
         "trials",
         "solve",
         "output",
+        "throw",
     ):
+        if name == "throw" and not config.throw:
+            continue  # written only when the config has one (a solve's folder keeps it for `throw`)
         if name == "muscles":
             for muscle, values in config.muscles.items():
                 lines += ["", f"[muscles.{_toml_key(muscle)}]"]
                 lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in values.items()]
             continue
-        if name == "processing":
-            section = config.processing
+        if name in ("processing", "throw"):
+            section = getattr(config, name)
             scalars = {k: v for k, v in section.items() if not isinstance(v, dict)}
             tables = {}
         else:

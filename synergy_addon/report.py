@@ -442,13 +442,14 @@ def r2_table(result) -> str:
 def _validation_lines(result, names: dict[str, str]) -> list[str]:
     """Median and minimum r^2 over the validation throws, per stage and DoF, and each stage's status."""
     validation = getattr(result, "r2_validation", {}) or {}
-    if not validation:
-        return []
     n = len(getattr(result, "validation_labels", []))
-    lines = [f"validation on {n} throw(s) not calibrated (median / min):"]
-    for stage, row in validation_summary(validation).items():
-        for d, v in row.items():
-            lines.append(f"{names.get(stage, stage):<18}{d:<22}{v['median']:>9.4f}{v['min']:>9.4f}")
+    if not validation or not n:
+        lines = ["validation: none (no window is left out of the calibration)"] if validation else []
+    else:
+        lines = [f"validation on {n} throw(s) not calibrated (median / min):"]
+        for stage, row in validation_summary(validation).items():
+            for d, v in row.items():
+                lines.append(f"{names.get(stage, stage):<18}{d:<22}{v['median']:>9.4f}{v['min']:>9.4f}")
     for stage, status in getattr(result, "stage_status", {}).items():
         lines.append(f"{stage}: {status['status']} ({status['message']})")
     return lines

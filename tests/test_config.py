@@ -364,3 +364,20 @@ def test_calibrate_and_validate_windows_default_and_are_checked(tmp_path):
         loads_config("[trials]\n" + windows + "calibrate = [0, 2]\nvalidate = [1, 2]\n")
     with pytest.raises(ConfigError, match="no longer used"):
         loads_config("[solve]\npolish_iterations = 8\n")
+
+
+def test_the_throw_table_is_checked_with_the_config_and_written_back():
+    text = "[throw]\ntolerance_m = 0.02\ngain_range = [0.5, 1.5]\nball_mass_kg = 0.2\n"
+    config = loads_config(text)
+    assert config.throw == {"tolerance_m": 0.02, "gain_range": [0.5, 1.5], "ball_mass_kg": 0.2}
+    # the solve's config.toml keeps it, so `throw --from DIR` searches with the same settings
+    back = loads_config(dump_config(config))
+    assert back == config and back.throw == config.throw
+    # a misspelt key is refused when the config is read, before any solve, naming the nearest key
+    with pytest.raises(ConfigError, match=r"throw\.tolerence_m.*Did you mean 'tolerance_m'"):
+        loads_config("[throw]\ntolerence_m = 0.05\n", source="run.toml")
+    with pytest.raises(ConfigError, match="must be a table"):
+        loads_config("throw = 3\n")
+    # negative control: a config without one writes no [throw] (its text, and a batch's hash, unchanged)
+    assert "[throw]" not in dump_config(loads_config(""))
+    assert loads_config(dump_config(loads_config(""))).throw == {}

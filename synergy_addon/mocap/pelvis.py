@@ -105,7 +105,8 @@ def apply_davis_pelvis(model, marker_set, positions: np.ndarray):
         raise InputError(
             "hip_joint_centre = 'davis' needs the markers LASI, RASI, LPSI, RPSI on the pelvis and both legs "
             f"in the model (missing: {', '.join(missing) or 'femur_l/femur_r'}); "
-            "give hip_joint_centre='template' or a marker set with these markers",
+            "use the template's centres (--hip-joint-centre template on the command line, "
+            '[motion] hip_joint_centre = "template" in a solve\'s config) or a marker set with these markers',
             field="hip_joint_centre",
         )
     pos = {n: positions[:, names.index(n)] for n in names}
