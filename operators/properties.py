@@ -73,6 +73,10 @@ HIP_JOINT_CENTRE_ITEMS = [
     ("TEMPLATE", "Template", "The marker set's hip centres, fitted like the other markers"),
 ]
 
+# Paths the extension stores relative to the .blend ("//..."): Blender 4.5+ wants them flagged, or
+# it warns at every save; 4.2 and 4.4 have no such flag.
+PATH_OPTIONS = {"ANIMATABLE", "PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5) else {"ANIMATABLE"}
+
 # Dynamic enum items must stay referenced while Blender shows them.
 _ITEMS_CACHE: dict[str, list] = {}
 NO_ITEM = "NONE"
@@ -246,9 +250,14 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     """
 
     # Recording
-    emg_path: StringProperty(name="EMG file", subtype="FILE_PATH", description="The imported raw EMG file")
+    emg_path: StringProperty(
+        name="EMG file", subtype="FILE_PATH", options=PATH_OPTIONS, description="The imported raw EMG file"
+    )
     motion_path: StringProperty(
-        name="Motion file", subtype="FILE_PATH", description="The imported motion (BVH or FBX)"
+        name="Motion file",
+        subtype="FILE_PATH",
+        options=PATH_OPTIONS,
+        description="The imported motion (BVH or FBX)",
     )
     hip_joint_centre: EnumProperty(
         name="Hip joint centre",
@@ -307,6 +316,7 @@ class SYNERGY_PG_settings(bpy.types.PropertyGroup):
     config_path: StringProperty(
         name="Config",
         subtype="FILE_PATH",
+        options=PATH_OPTIONS,
         description="TOML config of the solve (empty: built from this scene)",
         update=_config_path_update,
     )

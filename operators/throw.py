@@ -28,6 +28,7 @@ from bpy.props import FloatProperty, PointerProperty, StringProperty
 from ..synergy_addon.errors import Cancelled, InputError
 from . import activation, animation, curves
 from .jobs import JobOperator
+from .properties import PATH_OPTIONS
 from .safety import IdleOperator
 
 BALL = "Synergy Throw Ball"
@@ -50,6 +51,7 @@ class SYNERGY_PG_throw(bpy.types.PropertyGroup):
         description="An earlier solve's output folder (results.json, model.xml, CSVs); empty: Throw calibrates "
         "the character first from the Recording and Solve settings",
         subtype="DIR_PATH",
+        options=PATH_OPTIONS,
     )
     plan: StringProperty(
         name="Plan", description="The last throw's plan (JSON), for Re-simulate", options={"HIDDEN"}
