@@ -41,6 +41,12 @@ def run_demo(
     from ..errors import InputError
     from .solve import solve
 
+    if Path(config_path) == DEMO_CONFIG and not DEMO_CONFIG.is_file():
+        raise InputError(
+            "the bundled sample is not installed here (the wheel holds the solver only): run the demo from "
+            "a clone of the repository, or give --config CONFIG.toml",
+            path=DEMO_CONFIG,
+        )
     out = Path(out)
     if out.exists() and not _is_previous_result(out):
         raise InputError(
