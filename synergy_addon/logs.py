@@ -22,13 +22,14 @@ records to Python's last-resort handler, which shows warnings and errors only.
 
 from __future__ import annotations
 
-import enum
 import logging
+
+from .choices import Choice
 
 ROOT = "synergy_addon"
 
 
-class LogLevel(enum.StrEnum):
+class LogLevel(Choice):
     """The levels offered to users, spelled as in the preferences and the TOML."""
 
     ERROR = "error"
@@ -66,7 +67,7 @@ def parse_level(level: LogLevel | str | int) -> int:
 
     An unknown spelling, a negative number or anything else raises ``ValueError`` naming the choices.
     """
-    choices = ", ".join(v.value for v in LogLevel)
+    choices = ", ".join(LogLevel.values())
     if isinstance(level, LogLevel):
         return level.number
     if isinstance(level, str):

@@ -20,7 +20,8 @@ class Throws:
         self.config, self.inputs, self.trials, self.C_all = config, inputs, trials, C_all
         self.character = Character(inputs.skeleton, inputs.muscles)
         self.muscles = None  # stage 2's result once there is one
-        self._cache: dict[tuple[int, int], Any] = {}
+        # (window, id(C)) -> (C, Trial): the entry holds C, so its id is never reused while cached
+        self._cache: dict[tuple[int, int], tuple[np.ndarray, Any]] = {}
 
     def label(self, i: int) -> str:
         labels = self.trials.labels
@@ -50,12 +51,12 @@ class Throws:
             c = fit_length(self.trials.coefficients_of_trial(C, i), n_ctrl)
             if self.muscles is not None and C_all is None:
                 sim.set_muscles(self.muscles)
-            self._cache[key] = Trial(sim, c, self.trials.rate_hz, self.label(i))
-        return self._cache[key]
+            self._cache[key] = (C, Trial(sim, c, self.trials.rate_hz, self.label(i)))
+        return self._cache[key][1]
 
     def set_muscles(self, muscles) -> None:
         """Use stage 2's muscles on every simulator of the chosen N's throws, now and later."""
         self.muscles = muscles
-        for (_, c_id), trial in self._cache.items():
-            if c_id == id(self.C_all):
+        for C, trial in self._cache.values():
+            if C is self.C_all:
                 trial.sim.set_muscles(muscles)
