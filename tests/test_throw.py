@@ -252,6 +252,11 @@ def test_throw_command_from_a_solve_folder(solved, tmp_path, side_target):
     assert res["landing_error_m"] <= ThrowOptions().tolerance_m
     for name in ("motion.csv", "coefficients.csv", "activations.csv", "ball.csv", "model.xml"):
         assert (out / name).is_file()
+    # the written model loads in plain MuJoCo, ball and grip included
+    import mujoco
+
+    written = mujoco.MjModel.from_xml_path(str(out / "model.xml"))
+    assert written.body("ball").mass[0] == pytest.approx(BallSpec().mass_kg) and written.neq >= 1
     # the character read back from the folder throws as the one in memory
     back = ThrowCharacter.from_folder(solve)
     _, landing = resimulate(back, plan_of(solved), solved.motion.coefficients)

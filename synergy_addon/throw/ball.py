@@ -79,6 +79,9 @@ def add_ball(xml: str, ball: BallSpec, grip_offset: np.ndarray):
     body.mass = ball.mass_kg
     # a solid sphere (the model does not take inertia from geoms)
     body.inertia = [0.4 * ball.mass_kg * ball.radius_m**2] * 3
+    # the inertial frame at the centre, set explicitly: to_xml writes the <inertial> only then,
+    # and the written model.xml must load on its own (the model takes no inertia from geoms)
+    body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     body.add_freejoint(name=BALL_JOINT)
     body.add_geom(
         name="ball_geom",
