@@ -51,7 +51,8 @@ from dataclasses import replace  # noqa: E402
 
 from synergy_addon.batch import load_plan, run_batch  # noqa: E402
 from synergy_addon.batch.runner import prepare  # noqa: E402
-from synergy_addon.batch.session import THREADS_ENV, run_session  # noqa: E402
+from synergy_addon.batch.session import run_session  # noqa: E402
+from synergy_addon.character.rollouts import THREADS_ENV  # noqa: E402
 from synergy_addon.config import save_config  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..character.rollouts import THREADS_ENV
 from ..config import SolveConfig
 from ..errors import SynergyError
 from ..logs import get_logger
@@ -54,7 +55,6 @@ RECORD_FILE = "batch_session.json"
 RECORD_FORMAT = "synergy-control/batch-session"
 MAX_STARTS = 2  # the first try and one retry
 log = get_logger(__name__)
-THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of each simulator (character.rollouts.default_threads)
 
 # What a solve imports on first use (about 700 modules, mostly scipy's; 1 to 2 s of CPU): imported
 # before the local pool forks, every session process starts with them instead of importing them again.

@@ -28,6 +28,9 @@ from .muscles import MuscleSet, activation_dynamics
 WARNING_NAMES = {3: "bad qpos", 4: "bad qvel", 5: "bad qacc (MuJoCo reset the simulation)"}
 
 
+THREADS_ENV = "SYNERGY_THREADS"  # rollout threads of every simulator, when set
+
+
 def default_threads() -> int:
     """Rollout threads when none are given: ``SYNERGY_THREADS`` if set, else up to 2 of the usable cores.
 
@@ -35,7 +38,7 @@ def default_threads() -> int:
     one (a batch worker, a SLURM job or ``taskset`` may be given fewer than
     the machine has). The results do not depend on the thread count.
     """
-    text = os.environ.get("SYNERGY_THREADS", "").strip()
+    text = os.environ.get(THREADS_ENV, "").strip()
     if text:
         try:
             return max(1, int(text))

@@ -60,7 +60,7 @@ from .character import ThrowCharacter, recorded_distance_m
 from .problem import ThrowProblem as _Problem
 from .replay import landing_of
 from .scene import ThrowMotion
-from .shape import GAIN_SCALE, shape_search
+from .shape import GAIN_SCALE, correlations, shape_search
 
 log = get_logger(__name__)
 
@@ -399,7 +399,7 @@ def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timi
              "reached" if error <= options.tolerance_m else "out of reach", np.rad2deg(yaw),
              motion.release_time_s, np.linalg.norm(motion.release_vel), rolls, timings.get("total", 0.0))  # fmt: skip
     recorded = problem.scene.recorded_C
-    corr = np.array([_pearson(recorded[i], motion.coefficients[i]) for i in range(recorded.shape[0])])
+    corr = correlations(recorded, np.asarray(motion.coefficients)[None])[0]
     q = motion.muscle_q
     excess = np.maximum(np.maximum(q.max(axis=1) - limits[:, 1], limits[:, 0] - q.min(axis=1)), 0.0)
     reached = error <= options.tolerance_m
@@ -435,12 +435,6 @@ def _solution(character, problem, target, k, p, yaw, motion, limits, rolls, timi
         timings_s=timings,
         log=trace,
     )
-
-
-def _pearson(a: np.ndarray, b: np.ndarray) -> float:
-    a, b = a - a.mean(), b - b.mean()
-    den = float(np.sqrt((a @ a) * (b @ b)))
-    return float(a @ b / den) if den > 0 else float("nan")
 
 
 def _fmt(p: np.ndarray) -> str:
