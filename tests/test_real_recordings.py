@@ -85,7 +85,9 @@ def test_template_hip_centres_miss_vicon_and_the_limit_is_reported():
     assert "sits on its lower limit" in report.fit_summary.text()
     for side in "LR":
         ours = np.degrees(traj.coordinate(f"hip_flexion_{side.lower()}"))
-        assert _offset_rms(ours, _vicon(markers, f"{side}HipAnglesV")[:, 0])[1] > 5.0
+        offset, rms = _offset_rms(ours, _vicon(markers, f"{side}HipAnglesV")[:, 0])
+        assert rms > 5.0
+        assert not (rms < 5.0 and abs(offset) < 12.0)  # the whole check of the Davis test fails here
 
 
 @needs_pig
