@@ -55,7 +55,6 @@ def load_sample(context, config_path: Path) -> str:
     if len(s.windows):
         s.replay_window = str(min(config.trials.replay, len(s.windows) - 1))
     s.config_path = str(config_path)  # its update copies the config's subject into the Character panel
-    s.height_m, s.mass_kg = config.subject.height_m, config.subject.mass_kg
     return (
         f"generated throwing sample (not a recording): {len(s.windows)} throws, "
         f"{len(rec.channels)} EMG channels, {rec.duration_s:.1f} s from {config_path.parent.name}/; "
